@@ -1,0 +1,12 @@
+"""RoboDreamer: a compositional video world model that plans by imagining video (Zhou et al., ICML 2024).
+
+This package holds the model science, independent of LeRobot's policy API:
+
+- `language`          instruction parser (components l_i) and text encoders
+- `dataset_meta`      the `meta/` side file mapping each task string to its parsed components
+- `envs`              the MuJoCo tabletop benchmark for compositional instructions
+
+The LeRobot-facing policy lives in `lerobot_policy_robodreamer` (folder `policies/`).
+"""
+
+__version__ = "0.1.0"
