@@ -1,0 +1,126 @@
+"""Diffusion schedule, training target and loss weighting, and the DDIM video sampler.
+
+The schedule and the DDIM update come from diffusers' `DDIMScheduler` (cosine "squaredcos_cap_v2"
+betas, v-prediction, x0 clipping). This module adds what is RoboDreamer-specific: the min-SNR
+weighting of the v-loss, and the `VideoSampler`, a small object separate from the network that runs
+the denoising loop with compositional guidance (all N+1 predictions of a step in one forward pass).
+
+Symbols: x0 = clean plan, eps = noise, t = diffusion step, alpha_bar_t = cumulative signal fraction,
+v = sqrt(alpha_bar_t) * eps - sqrt(1 - alpha_bar_t) * x0, SNR_t = alpha_bar_t / (1 - alpha_bar_t).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from diffusers import DDIMScheduler
+from torch import Tensor
+
+from lerobot_robodreamer.guidance import compose_predictions
+
+# denoise(noisy (M,C,T,H,W), t (M,), first_frame (M,C,H,W), tokens (M,L,D), mask (M,L)) -> prediction (M,C,T,H,W)
+Denoiser = Callable[[Tensor, Tensor, Tensor, Tensor, Tensor], Tensor]
+
+
+def make_scheduler(num_train_timesteps: int, prediction_type: str = "v_prediction", clip_sample: bool = True) -> DDIMScheduler:
+    return DDIMScheduler(
+        num_train_timesteps=num_train_timesteps,
+        beta_schedule="squaredcos_cap_v2",  # the cosine schedule (Nichol & Dhariwal 2021)
+        prediction_type=prediction_type,
+        clip_sample=clip_sample,
+        clip_sample_range=1.0,
+        set_alpha_to_one=True,
+        # "trailing" makes a short DDIM run start at t = T-1, the only step trained on pure noise.
+        timestep_spacing="trailing",
+    )
+
+
+def training_target(scheduler: DDIMScheduler, x0: Tensor, noise: Tensor, timesteps: Tensor) -> Tensor:
+    """What the network regresses: v (or eps / x0, following the scheduler's prediction type)."""
+    kind = scheduler.config.prediction_type
+    if kind == "v_prediction":
+        return scheduler.get_velocity(x0, noise, timesteps)
+    if kind == "epsilon":
+        return noise
+    if kind == "sample":
+        return x0
+    raise ValueError(f"Unsupported prediction_type {kind!r}.")
+
+
+def min_snr_weight(scheduler: DDIMScheduler, timesteps: Tensor, gamma: float) -> Tensor:
+    """Per-sample loss weight of Min-SNR-gamma (Hang et al. 2023), written for the regressed target.
+
+    For eps-prediction the weight is min(SNR, gamma) / SNR; for v-prediction min(SNR, gamma) / (SNR + 1);
+    for x0-prediction min(SNR, gamma). ``gamma <= 0`` disables it (all ones).
+    """
+    if gamma <= 0:
+        return torch.ones_like(timesteps, dtype=torch.float32)
+    alpha_bar = scheduler.alphas_cumprod.to(timesteps.device)[timesteps].float()
+    snr = alpha_bar / (1 - alpha_bar)
+    clipped = snr.clamp(max=gamma)
+    kind = scheduler.config.prediction_type
+    if kind == "v_prediction":
+        return clipped / (snr + 1)
+    if kind == "epsilon":
+        return clipped / snr
+    return clipped
+
+
+class VideoSampler:
+    """DDIM sampling of a plan with compositional guidance, separate from the network.
+
+    ``denoise(x (M, C, T, H, W), t (M,), first_frame (M, C, H, W), tokens (M, L, D), mask (M, L))`` is the
+    network (a `VideoUNet`). Conditions come as ``(B, N + 1, L, D)`` laid out [null, l_1, ..., l_N] per
+    sample; the loop reads like Algorithm 2 of the paper.
+    """
+
+    def __init__(self, scheduler: DDIMScheduler, num_inference_steps: int, guidance_scale: float, eta: float = 0.0):
+        self.scheduler = scheduler
+        self.num_inference_steps = num_inference_steps
+        self.guidance_scale = guidance_scale
+        self.eta = eta
+
+    @torch.no_grad()
+    def sample(
+        self,
+        denoise: Denoiser,
+        first_frame: Tensor,
+        cond_tokens: Tensor,
+        cond_token_mask: Tensor,
+        component_mask: Tensor,
+        shape: tuple[int, ...],
+        generator: torch.Generator | None = None,
+        noise: Tensor | None = None,
+        batched: bool = True,
+    ) -> Tensor:
+        """Return the sampled x0 of ``shape = (B, C, T, H, W)``.
+
+        Args:
+            first_frame: ``(B, C, H, W)`` the current camera frame.
+            cond_tokens, cond_token_mask: ``(B, N + 1, L, D)`` and ``(B, N + 1, L)``; slot 0 is the null condition.
+            component_mask: ``(B, N)`` True for real components; padded slots are computed but get no weight.
+            generator / noise: pin the randomness (initial noise, and DDIM noise when eta > 0).
+            batched: evaluate the N + 1 predictions of a step in ONE forward pass (default), or one pass
+                per condition (the reference code's loop; kept to measure and to test the equivalence).
+        """
+        b, slots = cond_tokens.shape[:2]
+        device = cond_tokens.device
+        x = noise.to(device) if noise is not None else torch.randn(shape, generator=generator, device=device)
+        flat_first = first_frame[:, None].expand(b, slots, *first_frame.shape[1:]).reshape(b * slots, *first_frame.shape[1:])
+        flat_tokens = cond_tokens.reshape(b * slots, *cond_tokens.shape[2:])
+        flat_mask = cond_token_mask.reshape(b * slots, -1)
+        self.scheduler.set_timesteps(self.num_inference_steps, device=device)
+        for t in self.scheduler.timesteps:
+            if batched:
+                x_flat = x[:, None].expand(b, slots, *shape[1:]).reshape(b * slots, *shape[1:])
+                pred = denoise(x_flat, t.expand(b * slots), flat_first, flat_tokens, flat_mask)
+                pred = pred.view(b, slots, *shape[1:])
+            else:
+                t_b = t.expand(b)
+                pred = torch.stack(
+                    [denoise(x, t_b, first_frame, cond_tokens[:, k], cond_token_mask[:, k]) for k in range(slots)], dim=1
+                )
+            guided = compose_predictions(pred[:, 0], pred[:, 1:], self.guidance_scale, component_mask)
+            x = self.scheduler.step(guided, t, x, eta=self.eta, generator=generator).prev_sample
+        return x

@@ -1,0 +1,44 @@
+"""Exponential moving average of a module's trainable parameters, kept as buffers so it is checkpointed.
+
+Sampling reads the averaged weights through `torch.func.functional_call`, so the training weights are
+never swapped in place (no state to restore if sampling raises) and frozen parameters are not copied.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+
+def _buffer_name(param_name: str) -> str:
+    return param_name.replace(".", "__")
+
+
+class ExponentialMovingAverage(nn.Module):
+    def __init__(self, model: nn.Module, decay: float):
+        super().__init__()
+        if not 0.0 <= decay < 1.0:
+            raise ValueError(f"EMA decay must be in [0, 1): got {decay=}.")
+        self.decay = decay
+        self.names = [n for n, p in model.named_parameters() if p.requires_grad]
+        for name, param in model.named_parameters():
+            if param.requires_grad:
+                self.register_buffer(_buffer_name(name), param.detach().clone())
+
+    @torch.no_grad()
+    def update(self, model: nn.Module) -> None:
+        """shadow <- decay * shadow + (1 - decay) * param, for every trainable parameter."""
+        params = dict(model.named_parameters())
+        shadows = [getattr(self, _buffer_name(n)) for n in self.names]
+        torch._foreach_lerp_(shadows, [params[n].detach() for n in self.names], 1.0 - self.decay)
+
+    def shadow(self, param_name: str) -> Tensor:
+        return getattr(self, _buffer_name(param_name))
+
+    def averaged(self, prefix: str = "") -> dict[str, Tensor]:
+        """{parameter name (relative to `prefix`): averaged tensor} for functional_call on a submodule."""
+        out = {}
+        for name in self.names:
+            if name.startswith(prefix):
+                out[name[len(prefix):]] = getattr(self, _buffer_name(name))
+        return out

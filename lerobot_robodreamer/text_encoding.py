@@ -1,0 +1,128 @@
+"""Text encoders: component strings -> condition tokens.
+
+Every encoder maps a list of strings to ``tokens: (B, L, D)`` and ``mask: (B, L)`` (True = real token),
+with ``D = cond_dim``. Two are provided:
+
+- `HashedWordTextEncoder` (default): trains from scratch and needs nothing downloaded. Words are mapped
+  to embedding rows by a stable hash (CRC-32), so the vocabulary never has to be built from a dataset
+  and unknown words never fail; collisions are possible but rare at the default 4,096 buckets and the
+  vocabularies of robot instructions (hundreds of words).
+- `FrozenPretrainedTextEncoder`: a frozen Hugging Face encoder (T5 encoder, CLIP text model, a sentence
+  encoder) loaded from a local directory or a Hub id, followed by a trainable projection. Its outputs
+  are cached per distinct string, so a large encoder costs one pass per distinct component string over a
+  whole training run, not one per step (the paper uses frozen T5-XXL).
+"""
+
+from __future__ import annotations
+
+import re
+import zlib
+
+import torch
+from torch import Tensor, nn
+
+_WORD = re.compile(r"[a-z0-9]+")
+
+
+def hash_words(text: str, vocab_size: int, max_tokens: int) -> list[int]:
+    """Lower-cased words -> bucket ids in [1, vocab_size); 0 is padding. Deterministic across runs."""
+    words = _WORD.findall(text.lower())[:max_tokens]
+    return [1 + zlib.crc32(w.encode()) % (vocab_size - 1) for w in words] or [1]
+
+
+class HashedWordTextEncoder(nn.Module):
+    """Hashed word embeddings + positions + one Transformer layer. Trains with the rest of the model."""
+
+    def __init__(self, cond_dim: int, vocab_size: int = 4096, max_tokens: int = 16, num_heads: int = 4):
+        super().__init__()
+        self.vocab_size = vocab_size
+        self.max_tokens = max_tokens
+        self.embed = nn.Embedding(vocab_size, cond_dim, padding_idx=0)
+        self.position = nn.Parameter(torch.zeros(max_tokens, cond_dim))
+        self.layer = nn.TransformerEncoderLayer(
+            cond_dim, num_heads, dim_feedforward=2 * cond_dim, dropout=0.0, batch_first=True, norm_first=True
+        )
+
+    def forward(self, texts: list[str]) -> tuple[Tensor, Tensor]:
+        ids = [hash_words(t, self.vocab_size, self.max_tokens) for t in texts]
+        length = max(len(i) for i in ids)
+        device = self.embed.weight.device
+        token_ids = torch.zeros(len(ids), length, dtype=torch.long, device=device)
+        for row, row_ids in enumerate(ids):
+            token_ids[row, : len(row_ids)] = torch.tensor(row_ids, device=device)
+        mask = token_ids != 0  # (B, L)
+        tokens = self.embed(token_ids) + self.position[:length]  # (B, L, D)
+        tokens = self.layer(tokens, src_key_padding_mask=~mask)
+        return tokens, mask
+
+
+class FrozenPretrainedTextEncoder(nn.Module):
+    """A frozen Hugging Face text encoder with a per-string cache, then a trainable projection to cond_dim.
+
+    Args:
+        name_or_path: a local directory (``save_pretrained`` output) or a Hub id. Loading never downloads
+            when ``HF_HUB_OFFLINE=1``; a missing local model then fails with a clear error.
+        cond_dim: the width of the condition tokens the U-Net attends to.
+    """
+
+    def __init__(self, name_or_path: str, cond_dim: int, max_tokens: int = 32):
+        super().__init__()
+        from transformers import AutoConfig, AutoModel, AutoTokenizer
+
+        try:
+            hf_config = AutoConfig.from_pretrained(name_or_path)
+            self.tokenizer = AutoTokenizer.from_pretrained(name_or_path)
+            model = AutoModel.from_pretrained(name_or_path)
+        except OSError as err:
+            raise OSError(
+                f"Could not load the text encoder {name_or_path!r}: expected a local directory written by "
+                "`save_pretrained` (config, tokenizer, weights) or a Hub id reachable from this machine."
+            ) from err
+        # Encoder-decoder models (T5) keep only the encoder; CLIP keeps only its text tower.
+        if getattr(hf_config, "is_encoder_decoder", False):
+            model = model.get_encoder()
+        elif hasattr(model, "text_model"):
+            model = model.text_model
+        self.encoder = model.eval().requires_grad_(False)
+        self.max_tokens = max_tokens
+        hidden = getattr(self.encoder.config, "d_model", None) or self.encoder.config.hidden_size
+        self.project = nn.Linear(hidden, cond_dim)
+        self._cache: dict[str, Tensor] = {}
+        self.num_encoded = 0  # distinct strings actually run through the frozen encoder
+        # Note: the frozen weights are saved with the policy checkpoint like every other tensor; loading
+        # a checkpoint therefore needs `name_or_path` only for the tokenizer and the architecture.
+
+    @torch.no_grad()
+    def _encode_uncached(self, texts: list[str]) -> None:
+        batch = self.tokenizer(texts, padding=True, truncation=True, max_length=self.max_tokens, return_tensors="pt")
+        device = next(self.encoder.parameters()).device
+        hidden = self.encoder(input_ids=batch["input_ids"].to(device), attention_mask=batch["attention_mask"].to(device))
+        hidden = hidden.last_hidden_state
+        for row, text in enumerate(texts):
+            length = int(batch["attention_mask"][row].sum())
+            self._cache[text] = hidden[row, :length].detach().cpu()
+        self.num_encoded += len(texts)
+
+    def forward(self, texts: list[str]) -> tuple[Tensor, Tensor]:
+        missing = list(dict.fromkeys(t for t in texts if t not in self._cache))
+        if missing:
+            self._encode_uncached(missing)
+        rows = [self._cache[t] for t in texts]
+        length = max(r.shape[0] for r in rows)
+        device = self.project.weight.device
+        hidden = torch.zeros(len(rows), length, rows[0].shape[-1], device=device)
+        mask = torch.zeros(len(rows), length, dtype=torch.bool, device=device)
+        for i, r in enumerate(rows):
+            hidden[i, : r.shape[0]] = r.to(device)
+            mask[i, : r.shape[0]] = True
+        return self.project(hidden), mask
+
+
+def make_text_encoder(kind: str, cond_dim: int, pretrained_path: str | None, vocab_size: int, max_tokens: int) -> nn.Module:
+    if kind == "hashed":
+        return HashedWordTextEncoder(cond_dim, vocab_size=vocab_size, max_tokens=max_tokens)
+    if kind == "pretrained":
+        if not pretrained_path:
+            raise ValueError("text_encoder='pretrained' needs text_encoder_path (a local directory or Hub id).")
+        return FrozenPretrainedTextEncoder(pretrained_path, cond_dim, max_tokens=max_tokens)
+    raise ValueError(f"Unknown text encoder {kind!r}: expected 'hashed' or 'pretrained'.")

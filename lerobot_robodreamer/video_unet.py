@@ -1,0 +1,253 @@
+"""The video diffusion U-Net (pixel space), after AVDC / RoboDreamer's reference code.
+
+Shapes: videos are ``(B, C, T, H, W)``. The network predicts, for the ``T`` noisy future frames, the
+diffusion target (v) given the diffusion time, the current camera frame (concatenated on channels to
+every noisy frame) and condition tokens ``(B, L, D)`` with their mask ``(B, L)``.
+
+Design (each choice is a config field of `VideoUNetConfig`):
+- "Pseudo-3-D" convolutions: a 2-D conv per frame, then a 1-D conv over time initialised to the
+  identity, so an untrained temporal path starts as a per-frame image model. Time is never downsampled.
+- Spatial self-attention and cross-attention to the condition tokens only at the coarse levels
+  (attention is quadratic in pixels; at 32x32 a full-resolution attention would dominate the CPU cost).
+- Optional temporal self-attention (paper appendix: in the last encoder and first decoder blocks).
+- The pooled condition vector is added to the time embedding, which modulates every ResBlock (FiLM).
+
+Why not diffusers' `UNet3DConditionModel`: it puts a full transformer (self-, cross-attention and MLP)
+and a temporal transformer in every attention block and has no pooled-condition path; at the sizes
+that train on two CPU cores we need attention at the coarse levels only. Its building blocks would not
+save code here; the scheduler, where a library does the job exactly, comes from diffusers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+@dataclass
+class VideoUNetConfig:
+    in_channels: int = 3  # channels of one video frame
+    channels: tuple[int, ...] = (16, 32, 64)  # per resolution level; len = number of levels
+    attention_levels: tuple[bool, ...] = (False, True, True)  # spatial self- + cross-attention per level
+    res_blocks_per_level: int = 1
+    cond_dim: int = 64  # width of the condition tokens
+    attention_heads: int = 4
+    temporal_attention: bool = False  # paper: last encoder block and first decoder block
+    norm_groups: int = 8
+
+    def __post_init__(self):
+        if len(self.attention_levels) != len(self.channels):
+            raise ValueError(
+                f"attention_levels needs one flag per level: got {self.attention_levels=} for {self.channels=}."
+            )
+        bad = [c for c in self.channels if c % self.norm_groups or c % self.attention_heads]
+        if bad:
+            raise ValueError(
+                f"Every entry of channels must be divisible by norm_groups and attention_heads: got "
+                f"{self.channels=}, {self.norm_groups=}, {self.attention_heads=}."
+            )
+
+
+def sinusoidal_embedding(t: Tensor, dim: int) -> Tensor:
+    """Diffusion time (B,) -> (B, dim) sinusoidal features (Transformer positions, as in DDPM)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10_000) * torch.arange(half, device=t.device, dtype=torch.float32) / half)
+    angles = t.float()[:, None] * freqs[None]
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+class PseudoConv3d(nn.Module):
+    """2-D conv on each frame, then 1-D conv over time (kernel 3, identity-initialised)."""
+
+    def __init__(self, in_channels: int, out_channels: int, kernel_size: int = 3):
+        super().__init__()
+        self.spatial = nn.Conv2d(in_channels, out_channels, kernel_size, padding=kernel_size // 2)
+        self.temporal = nn.Conv1d(out_channels, out_channels, 3, padding=1)
+        nn.init.dirac_(self.temporal.weight)
+        nn.init.zeros_(self.temporal.bias)
+
+    def forward(self, x: Tensor) -> Tensor:
+        b, _, t, h, w = x.shape
+        x = self.spatial(x.transpose(1, 2).reshape(b * t, -1, h, w))  # (B*T, C', H, W)
+        c = x.shape[1]
+        x = x.reshape(b, t, c, h, w).permute(0, 3, 4, 2, 1).reshape(b * h * w, c, t)  # (B*H*W, C', T)
+        x = self.temporal(x)
+        return x.reshape(b, h, w, c, t).permute(0, 3, 4, 1, 2)  # (B, C', T, H, W)
+
+
+class ResBlock(nn.Module):
+    """GroupNorm-SiLU-conv twice, with the time(+condition) embedding as a FiLM scale and shift."""
+
+    def __init__(self, in_channels: int, out_channels: int, embed_dim: int, groups: int):
+        super().__init__()
+        self.norm1 = nn.GroupNorm(groups, in_channels)
+        self.conv1 = PseudoConv3d(in_channels, out_channels)
+        self.film = nn.Linear(embed_dim, 2 * out_channels)
+        self.norm2 = nn.GroupNorm(groups, out_channels)
+        self.conv2 = PseudoConv3d(out_channels, out_channels)
+        nn.init.zeros_(self.conv2.spatial.weight)  # each block starts as the identity
+        nn.init.zeros_(self.conv2.spatial.bias)
+        self.skip = nn.Conv3d(in_channels, out_channels, 1) if in_channels != out_channels else nn.Identity()
+
+    def forward(self, x: Tensor, embedding: Tensor) -> Tensor:
+        h = self.conv1(F.silu(self.norm1(x)))
+        scale, shift = self.film(F.silu(embedding))[:, :, None, None, None].chunk(2, dim=1)
+        h = self.norm2(h) * (1 + scale) + shift
+        h = self.conv2(F.silu(h))
+        return self.skip(x) + h
+
+
+class AttentionBlock(nn.Module):
+    """Per-frame spatial self-attention, then cross-attention from every pixel to the condition tokens."""
+
+    def __init__(self, channels: int, cond_dim: int, heads: int, groups: int, cross: bool = True):
+        super().__init__()
+        self.norm_self = nn.GroupNorm(groups, channels)
+        self.self_attn = nn.MultiheadAttention(channels, heads, batch_first=True)
+        self.cross = cross
+        if cross:
+            self.norm_cross = nn.LayerNorm(channels)
+            self.cross_attn = nn.MultiheadAttention(channels, heads, kdim=cond_dim, vdim=cond_dim, batch_first=True)
+
+    def forward(self, x: Tensor, tokens: Tensor, mask: Tensor) -> Tensor:
+        b, c, t, h, w = x.shape
+        q = self.norm_self(x).permute(0, 2, 3, 4, 1).reshape(b * t, h * w, c)  # (B*T, HW, C)
+        x = x + self.self_attn(q, q, q, need_weights=False)[0].reshape(b, t, h, w, c).permute(0, 4, 1, 2, 3)
+        if self.cross:
+            q = self.norm_cross(x.permute(0, 2, 3, 4, 1).reshape(b, t * h * w, c))  # (B, THW, C)
+            attended = self.cross_attn(q, tokens, tokens, key_padding_mask=~mask, need_weights=False)[0]
+            x = x + attended.reshape(b, t, h, w, c).permute(0, 4, 1, 2, 3)
+        return x
+
+
+class TemporalAttention(nn.Module):
+    """Self-attention over time at every pixel, with learned frame positions."""
+
+    def __init__(self, channels: int, heads: int, groups: int, max_frames: int = 64):
+        super().__init__()
+        self.norm = nn.GroupNorm(groups, channels)
+        self.position = nn.Parameter(torch.zeros(max_frames, channels))
+        self.attn = nn.MultiheadAttention(channels, heads, batch_first=True)
+        nn.init.zeros_(self.attn.out_proj.weight)  # starts as the identity, like the temporal convs
+
+    def forward(self, x: Tensor) -> Tensor:
+        b, c, t, h, w = x.shape
+        q = self.norm(x).permute(0, 3, 4, 2, 1).reshape(b * h * w, t, c) + self.position[:t]  # (BHW, T, C)
+        out = self.attn(q, q, q, need_weights=False)[0]
+        return x + out.reshape(b, h, w, t, c).permute(0, 4, 3, 1, 2)
+
+
+class Level(nn.Module):
+    """The ResBlocks (and optional attention) of one resolution level, on the way down or up."""
+
+    def __init__(self, in_ch: int, out_ch: int, n_blocks: int, embed_dim: int, cfg: VideoUNetConfig,
+                 attention: bool, temporal: bool, skip_channels: tuple[int, ...] = ()):
+        super().__init__()
+        self.blocks = nn.ModuleList()
+        self.attentions = nn.ModuleList()
+        for i in range(n_blocks):
+            block_in = (in_ch if i == 0 else out_ch) + (skip_channels[i] if skip_channels else 0)
+            self.blocks.append(ResBlock(block_in, out_ch, embed_dim, cfg.norm_groups))
+            self.attentions.append(
+                AttentionBlock(out_ch, cfg.cond_dim, cfg.attention_heads, cfg.norm_groups) if attention else nn.Identity()
+            )
+        self.temporal = TemporalAttention(out_ch, cfg.attention_heads, cfg.norm_groups) if temporal else None
+
+
+def _per_frame(op: nn.Module, x: Tensor) -> Tensor:
+    b, c, t, h, w = x.shape
+    y = op(x.transpose(1, 2).reshape(b * t, c, h, w))
+    return y.reshape(b, t, *y.shape[1:]).transpose(1, 2)
+
+
+class VideoUNet(nn.Module):
+    """eps/v-prediction network. forward(noisy (B,C,T,H,W), t (B,), first_frame (B,C,H,W), tokens, mask)."""
+
+    def __init__(self, cfg: VideoUNetConfig):
+        super().__init__()
+        self.cfg = cfg
+        ch = cfg.channels
+        embed_dim = 4 * ch[0]
+        self.time_mlp = nn.Sequential(nn.Linear(ch[0], embed_dim), nn.SiLU(), nn.Linear(embed_dim, embed_dim))
+        self.pooled_cond = nn.Linear(cfg.cond_dim, embed_dim)
+        # Noisy frames and the current frame, concatenated on channels (paper: 6 in, 3 out).
+        self.stem = PseudoConv3d(2 * cfg.in_channels, ch[0])
+
+        n_levels, n_blocks = len(ch), cfg.res_blocks_per_level
+        self.down = nn.ModuleList()
+        self.downsample = nn.ModuleList()
+        skips = [ch[0]]
+        prev = ch[0]
+        for lvl in range(n_levels):
+            temporal = cfg.temporal_attention and lvl == n_levels - 1  # last encoder block
+            self.down.append(Level(prev, ch[lvl], n_blocks, embed_dim, cfg, cfg.attention_levels[lvl], temporal))
+            skips += [ch[lvl]] * n_blocks
+            prev = ch[lvl]
+            is_last = lvl == n_levels - 1
+            self.downsample.append(nn.Identity() if is_last else nn.Conv2d(prev, prev, 3, stride=2, padding=1))
+            if not is_last:
+                skips.append(prev)
+
+        self.mid = Level(prev, prev, 2, embed_dim, cfg, attention=True, temporal=False)
+
+        self.up = nn.ModuleList()
+        self.upsample = nn.ModuleList()
+        for lvl in reversed(range(n_levels)):
+            temporal = cfg.temporal_attention and lvl == n_levels - 1  # first decoder block
+            skip_ch = tuple(skips.pop() for _ in range(n_blocks + 1))
+            self.up.append(Level(prev, ch[lvl], n_blocks + 1, embed_dim, cfg, cfg.attention_levels[lvl], temporal, skip_ch))
+            prev = ch[lvl]
+            self.upsample.append(
+                nn.Sequential(nn.Upsample(scale_factor=2, mode="nearest"), nn.Conv2d(prev, prev, 3, padding=1))
+                if lvl > 0 else nn.Identity()
+            )
+        self.out_norm = nn.GroupNorm(cfg.norm_groups, prev)
+        self.out_conv = PseudoConv3d(prev, cfg.in_channels)
+        nn.init.zeros_(self.out_conv.spatial.weight)
+        nn.init.zeros_(self.out_conv.spatial.bias)
+
+    def _run_level(self, level: Level, x: Tensor, emb: Tensor, tokens: Tensor, mask: Tensor, skips: list | None,
+                   collect: list | None) -> Tensor:
+        for block, attention in zip(level.blocks, level.attentions):
+            if skips is not None:
+                x = torch.cat([x, skips.pop()], dim=1)
+            x = block(x, emb)
+            if not isinstance(attention, nn.Identity):
+                x = attention(x, tokens, mask)
+            if collect is not None:
+                collect.append(x)
+        if level.temporal is not None:
+            x = level.temporal(x)
+        return x
+
+    def forward(self, noisy: Tensor, timesteps: Tensor, first_frame: Tensor, tokens: Tensor, mask: Tensor) -> Tensor:
+        b, _, t, h, w = noisy.shape
+        levels = len(self.cfg.channels)
+        if h % 2 ** (levels - 1) or w % 2 ** (levels - 1):
+            raise ValueError(f"Frame size {h}x{w} must be divisible by {2 ** (levels - 1)} for {levels} levels.")
+        # 1. time and pooled condition -> one embedding that modulates every ResBlock
+        mask_f = mask.to(tokens.dtype)[..., None]
+        pooled = (tokens * mask_f).sum(1) / mask_f.sum(1).clamp(min=1.0)  # (B, D)
+        emb = self.time_mlp(sinusoidal_embedding(timesteps, self.cfg.channels[0])) + self.pooled_cond(pooled)
+        # 2. pre-process: the current frame joins every noisy frame on channels
+        x = torch.cat([noisy, first_frame[:, :, None].expand(-1, -1, t, -1, -1)], dim=1)  # (B, 2C, T, H, W)
+        x = self.stem(x)
+        # 3. down
+        skips = [x]
+        for level, downsample in zip(self.down, self.downsample):
+            x = self._run_level(level, x, emb, tokens, mask, None, skips)
+            if not isinstance(downsample, nn.Identity):
+                x = _per_frame(downsample, x)
+                skips.append(x)
+        # 4. mid
+        x = self._run_level(self.mid, x, emb, tokens, mask, None, None)
+        # 5. up
+        for level, upsample in zip(self.up, self.upsample):
+            x = self._run_level(level, x, emb, tokens, mask, skips, None)
+            if not isinstance(upsample, nn.Identity):
+                x = _per_frame(upsample, x)
+        return self.out_conv(F.silu(self.out_norm(x)))
