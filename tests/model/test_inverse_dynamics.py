@@ -1,0 +1,52 @@
+import torch
+
+from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
+from lerobot_robodreamer.planner import prepare_frames
+
+
+def test_shapes():
+    idm = InverseDynamicsModel(state_dim=4, action_dim=3, actions_per_pair=5)
+    out = idm(torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32), torch.randn(2, 4))
+    assert out.shape == (2, 5, 3)
+
+
+def test_learns_the_displacement_between_two_frames():
+    """Frames show a bright dot that moves by the action; the model must read the motion off the pixels."""
+    torch.manual_seed(0)
+    idm = InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, hidden_dim=64)
+    opt = torch.optim.Adam(idm.parameters(), lr=1e-3)
+
+    def batch(n, seed):
+        g = torch.Generator().manual_seed(seed)
+        start = torch.randint(6, 10, (n, 2), generator=g)
+        move = torch.randint(-3, 4, (n, 2), generator=g)
+        a, b = -torch.ones(n, 3, 16, 16), -torch.ones(n, 3, 16, 16)
+        for i in range(n):
+            (y, x), (dy, dx) = start[i].tolist(), move[i].tolist()
+            a[i, :, y - 1 : y + 2, x - 1 : x + 2] = 1
+            b[i, :, y + dy - 1 : y + dy + 2, x + dx - 1 : x + dx + 2] = 1
+        return a, b, torch.zeros(n, 2), move.float()[:, None] / 3
+
+    test = batch(64, 999)
+    idm.eval()
+    with torch.no_grad():
+        before = (idm(*test[:3]) - test[3]).pow(2).mean().item()
+    idm.train()
+    for step in range(150):
+        a, b, s, y = batch(32, step)
+        opt.zero_grad()
+        (idm(a, b, s) - y).pow(2).mean().backward()
+        opt.step()
+    idm.eval()
+    with torch.no_grad():
+        after = (idm(*test[:3]) - test[3]).pow(2).mean().item()
+    assert after < 0.5 * before
+
+
+def test_prepare_frames_resizes_and_maps_to_minus_one_one():
+    images = torch.rand(2, 5, 3, 64, 48)
+    out = prepare_frames(images, 32)
+    assert out.shape == (2, 5, 3, 32, 32)
+    assert out.min() >= -1 and out.max() <= 1
+    flat = torch.full((1, 3, 64, 64), 0.5)
+    torch.testing.assert_close(prepare_frames(flat, 32), torch.zeros(1, 3, 32, 32))

@@ -1,0 +1,53 @@
+import pytest
+import torch
+
+from lerobot_robodreamer.text_encoding import HashedWordTextEncoder, hash_words, make_text_encoder
+
+
+def test_hashing_is_stable_and_handles_unknown_words():
+    assert hash_words("Move red block", 4096, 8) == hash_words("move RED block", 4096, 8)
+    ids = hash_words("zorp the blicket", 4096, 8)
+    assert len(ids) == 3 and all(1 <= i < 4096 for i in ids)
+    assert hash_words("a b c d e f", 4096, 4) == hash_words("a b c d", 4096, 4)
+
+
+def test_hashed_encoder_masks_padding():
+    enc = HashedWordTextEncoder(16, vocab_size=128, max_tokens=8)
+    tokens, mask = enc(["pick red block", "move red block near blue block"])
+    assert tokens.shape == (2, 6, 16)
+    assert mask.sum(1).tolist() == [3, 6]
+
+
+def write_tiny_bert(path):
+    from transformers import BertConfig, BertModel, BertTokenizerFast
+
+    vocab = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]", "pick", "red", "block", "move", "near", "blue"]
+    (path / "vocab.txt").write_text("\n".join(vocab) + "\n")
+    BertTokenizerFast(vocab_file=str(path / "vocab.txt")).save_pretrained(path)
+    config = BertConfig(vocab_size=len(vocab), hidden_size=8, num_hidden_layers=1, num_attention_heads=2,
+                        intermediate_size=16, max_position_embeddings=32)
+    torch.manual_seed(0)
+    BertModel(config).save_pretrained(path)
+
+
+def test_frozen_pretrained_encoder_loads_locally_and_caches_each_string_once(tmp_path):
+    write_tiny_bert(tmp_path)
+    enc = make_text_encoder("pretrained", 16, str(tmp_path), 0, 16)
+    assert not any(p.requires_grad for p in enc.encoder.parameters())
+    t1, m1 = enc(["pick red block", "move red block", "pick red block"])
+    t2, _ = enc(["move red block", "near blue block"])
+    assert enc.num_encoded == 3  # three distinct strings, each through the frozen encoder once
+    assert t1.shape[0] == 3 and t1.shape[-1] == 16
+    torch.testing.assert_close(t1[0], t1[2])
+    torch.testing.assert_close(t1[1, : m1[1].sum()], t2[0, : m1[1].sum()])
+    t1.sum().backward()
+    assert enc.project.weight.grad is not None
+
+
+def test_missing_pretrained_encoder_is_a_clear_error(tmp_path):
+    with pytest.raises(OSError, match="Could not load the text encoder"):
+        make_text_encoder("pretrained", 16, str(tmp_path / "nope"), 0, 16)
+    with pytest.raises(ValueError, match="text_encoder_path"):
+        make_text_encoder("pretrained", 16, None, 0, 16)
+    with pytest.raises(ValueError, match="Unknown text encoder"):
+        make_text_encoder("clip-please", 16, None, 0, 16)

@@ -1,0 +1,95 @@
+import random
+
+import pytest
+import torch
+
+from lerobot_robodreamer.text_encoding import HashedWordTextEncoder
+from lerobot_robodreamer.video_unet import VideoUNetConfig
+from lerobot_robodreamer.world_model import VideoWorldModel
+
+INSTRUCTIONS = ["move red block near blue block", "pick red block"]
+COMPONENTS = [["move red block", "near blue block"], ["pick red block"]]
+
+
+def make_model(**kw) -> VideoWorldModel:
+    torch.manual_seed(0)
+    unet = VideoUNetConfig(channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4)
+    return VideoWorldModel(unet, HashedWordTextEncoder(16, vocab_size=256, max_tokens=8), **kw)
+
+
+def test_hybrid_objective_picks_subsets_of_the_components():
+    model = make_model(whole_instruction_prob=0.0, condition_dropout_prob=0.0)
+    rng = random.Random(0)
+    seen = {tuple(sorted(model.sample_training_conditions(INSTRUCTIONS[0], COMPONENTS[0], rng))) for _ in range(100)}
+    assert seen == {("move red block",), ("near blue block",), ("move red block", "near blue block")}
+
+
+def test_hybrid_objective_uses_whole_sentence_and_null_at_their_rates():
+    model = make_model(whole_instruction_prob=0.5, condition_dropout_prob=0.2)
+    rng = random.Random(1)
+    picks = [model.sample_training_conditions(INSTRUCTIONS[0], COMPONENTS[0], rng) for _ in range(4000)]
+    null = sum(p == [None] for p in picks) / len(picks)
+    whole = sum(p == [INSTRUCTIONS[0]] for p in picks) / len(picks)
+    assert null == pytest.approx(0.2, abs=0.03)
+    assert whole == pytest.approx(0.8 * 0.5, abs=0.03)
+
+
+def test_monolithic_baseline_conditions_on_the_sentence_only():
+    model = make_model(composition="monolithic", condition_dropout_prob=0.0)
+    rng = random.Random(0)
+    assert all(model.sample_training_conditions(INSTRUCTIONS[0], COMPONENTS[0], rng) == [INSTRUCTIONS[0]] for _ in range(50))
+    assert model.conditions_for(INSTRUCTIONS[0], COMPONENTS[0]) == [INSTRUCTIONS[0]]
+    assert make_model().conditions_for(INSTRUCTIONS[0], COMPONENTS[0]) == COMPONENTS[0]
+
+
+def test_null_condition_is_learned_not_an_empty_string():
+    model = make_model()
+    tokens, mask = model.encode_conditions([[None, "pick red block"]])
+    torch.testing.assert_close(tokens[0, 0, 0], model.denoiser.null_token[0])
+    assert mask[0, 0].tolist() == [True] + [False] * (mask.shape[-1] - 1)
+    assert model.denoiser.null_token.requires_grad
+
+
+def test_training_reduces_the_loss_on_a_fixed_batch():
+    model = make_model(condition_dropout_prob=0.0)
+    g = torch.Generator().manual_seed(0)
+    first = torch.rand(2, 3, 8, 8, generator=g) * 2 - 1
+    future = (first[:, :, None] + 0.3 * torch.randn(2, 3, 2, 8, 8, generator=g)).clamp(-1, 1)
+    opt = torch.optim.Adam(model.denoiser.parameters(), lr=3e-3)
+
+    def loss_at(seed):
+        return model.loss(future, first, INSTRUCTIONS, COMPONENTS, generator=torch.Generator().manual_seed(seed),
+                          rng=random.Random(seed))[0]
+
+    with torch.no_grad():
+        before = sum(loss_at(s).item() for s in range(8))
+    for step in range(60):
+        opt.zero_grad()
+        loss_at(100 + step).backward()
+        opt.step()
+    with torch.no_grad():
+        after = sum(loss_at(s).item() for s in range(8))
+    assert after < 0.7 * before
+
+
+def test_ema_tracks_the_weights_and_sampling_reads_it():
+    model = make_model(ema_decay=0.5)
+    with torch.no_grad():
+        for p in model.denoiser.parameters():
+            p.add_(1.0)
+    model.update_ema()
+    name, param = next(iter(model.denoiser.named_parameters()))
+    torch.testing.assert_close(model.ema.shadow(name), param - 0.5)
+    first = torch.zeros(1, 3, 8, 8)
+    args = (first, INSTRUCTIONS[:1], COMPONENTS[:1], 2, 2, 2.0)
+    ema_plan = model.sample(*args, generator=torch.Generator().manual_seed(0), use_ema=True)
+    raw_plan = model.sample(*args, generator=torch.Generator().manual_seed(0), use_ema=False)
+    assert ema_plan.shape == (1, 3, 2, 8, 8)
+    assert not torch.allclose(ema_plan, raw_plan)
+
+
+def test_residual_target_round_trips():
+    model = make_model(diffuse_residual=True)
+    first = torch.rand(2, 3, 8, 8) * 2 - 1
+    future = torch.rand(2, 3, 3, 8, 8) * 2 - 1
+    torch.testing.assert_close(model.from_target(model.to_target(future, first), first), future)
