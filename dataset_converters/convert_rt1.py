@@ -71,8 +71,12 @@ class ConversionReport:
     def summary(self) -> str:
         lines = [f"Wrote {self.episodes} episodes ({self.frames} frames) to {self.output} in {self.seconds:.1f} s."]
         if self.skipped:
-            lines.append(f"Skipped {self.episodes_skipped} bad episodes ({len(self.skipped)} faults):")
-            lines += [f"  {s['shard']}: record {s['record_index']}: {s['key']}: {s['reason']}" for s in self.skipped]
+            lines.append(self.faults())
+        return "\n".join(lines)
+
+    def faults(self) -> str:
+        lines = [f"Skipped {self.episodes_skipped} bad episodes ({len(self.skipped)} faults):"]
+        lines += [f"  {s['shard']}: record {s['record_index']}: {s['key']}: {s['reason']}" for s in self.skipped]
         return "\n".join(lines)
 
 
@@ -241,7 +245,7 @@ def merge_parts(plans: Sequence[PartPlan], results: Sequence[PartResult], settin
             shutil.rmtree(merged)
         nonempty = [r.index for r in results if r.episodes > 0]
         if not nonempty:
-            raise ConversionError(f"No episode of {settings.input_dir} could be converted; see the skipped faults:\n{report.summary()}")
+            raise ConversionError(f"No episode of {settings.input_dir} could be converted. {report.faults()}")
         aggregate_datasets(
             repo_ids=[f"{settings.repo_id}_part{i:05d}" for i in nonempty],
             aggr_repo_id=settings.repo_id,

@@ -154,7 +154,7 @@ RT1 = register_mapping(
         gripper_convention="relative",
         fps=3,
         robot_type="google_robot",
-        image_size=(256, 320),
+        image_size=None,  # keep RT-1's 256 x 320; `--image-size H W` to shrink
         description="RT-1 / Google Robot (fractal20220817_data): 87,212 episodes, 3 Hz, one 256x320 camera.",
     )
 )

@@ -80,12 +80,12 @@ def _fatal(path: Path, index: int, key: str, reason: str) -> BadRecordError:
 
 
 def write_tfrecord(path: str | Path, payloads: Iterable[bytes]) -> int:
-    """Write `payloads` as a TFRecord file (for fixtures and benchmarks). Returns the bytes written."""
+    """Write `payloads` as a TFRecord file (for fixtures and benchmarks). Returns the number of records."""
     written = 0
     with open(path, "wb") as f:
         for payload in payloads:
             header = struct.pack("<Q", len(payload))
             frame = header + struct.pack("<I", masked_crc32c(header)) + payload + struct.pack("<I", masked_crc32c(payload))
             f.write(frame)
-            written += len(frame)
+            written += 1
     return written
