@@ -32,8 +32,8 @@ def test_learns_the_displacement_between_two_frames():
     with torch.no_grad():
         before = (idm(*test[:3]) - test[3]).pow(2).mean().item()
     idm.train()
-    for step in range(150):
-        a, b, s, y = batch(32, step)
+    for step in range(80):
+        a, b, s, y = batch(16, step)
         opt.zero_grad()
         (idm(a, b, s) - y).pow(2).mean().backward()
         opt.step()
