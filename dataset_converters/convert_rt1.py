@@ -315,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=1, help="Processes converting shards in parallel (default: 1).")
     parser.add_argument("--resume", action="store_true", help="Continue an interrupted conversion in --output.")
     parser.add_argument("--overwrite", action="store_true", help="Delete whatever --output holds first.")
-    parser.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=None, help="Resize frames to H x W (default: the mapping's, 256 320 for RT-1).")
+    parser.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=None, help="Resize frames to H x W (default: the mapping's; RT-1 keeps its 256 x 320).")
     parser.add_argument("--video", dest="use_videos", action=argparse.BooleanOptionalAction, default=True, help="Store the camera as AV1 video (default) or, with --no-video, as PNG images in the parquet files.")
     parser.add_argument("--skip-bad-episodes", action="store_true", help="Skip (and report) episodes with a bad record instead of stopping.")
     parser.add_argument("--push-to-hub", action="store_true", help="Upload the finished dataset to the Hugging Face Hub as --repo-id.")

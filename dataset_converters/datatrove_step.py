@@ -46,9 +46,9 @@ class ConvertShards(PipelineStep):
         self.settings = asdict(settings)
 
     def run(self, data=None, rank: int = 0, world_size: int = 1):
-        from datasets.utils.logging import disable_progress_bars
+        import datasets
 
-        disable_progress_bars()
+        datasets.disable_progress_bars()
         settings = PartSettings(**self.settings)
         if not Path(settings.work_dir).is_dir():  # resumed after the merge already published everything
             return data
