@@ -11,11 +11,8 @@ from .configuration_robodreamer import RoboDreamerConfig
 from .modeling_robodreamer import RoboDreamerPolicy
 from .processor_robodreamer import ParseTaskProcessorStep, make_robodreamer_pre_post_processors
 
-import importlib.util as _importlib_util
-
-# The tabletop benchmark's EnvConfig registers itself on import. TODO(lead): make this a plain import
-# once lerobot_robodreamer.envs.lerobot_config has landed.
-if _importlib_util.find_spec("lerobot_robodreamer.envs") and _importlib_util.find_spec("lerobot_robodreamer.envs.lerobot_config"):
-    import lerobot_robodreamer.envs.lerobot_config  # noqa: F401
+# The tabletop benchmark's EnvConfig (`robodreamer_tabletop`) registers itself on import; the module is
+# import-light (no mujoco until envs are created).
+import lerobot_robodreamer.envs.lerobot_config  # noqa: E402,F401
 
 __all__ = ["RoboDreamerConfig", "RoboDreamerPolicy", "ParseTaskProcessorStep", "make_robodreamer_pre_post_processors"]

@@ -31,3 +31,4 @@ def test_plugin_is_discovered_in_a_fresh_process(tmp_path):
     assert result["config"] == "lerobot_policy_robodreamer.configuration_robodreamer.RoboDreamerConfig"
     assert result["policy"] == "RoboDreamerPolicy"
     assert result["step"] is True
+    assert "robodreamer_tabletop" in result["envs"]
