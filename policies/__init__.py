@@ -4,7 +4,7 @@ LeRobot's CLIs import every installed distribution named `lerobot_policy_*` by t
 this package registers, as side effects:
 - the policy config `robodreamer` (`--policy.type=robodreamer`),
 - the processor step `robodreamer_parse_task` (saved pipelines name their steps by registry name),
-- the environment `robodreamer_tabletop` (`--env.type=robodreamer_tabletop`), when its module exists.
+- the environment `robodreamer_tabletop` (`--env.type=robodreamer_tabletop`).
 """
 
 from .configuration_robodreamer import RoboDreamerConfig
