@@ -32,7 +32,7 @@ from tqdm import tqdm
 from .errors import ConversionError
 from .mapping import MAPPINGS, get_mapping
 from .parts import PartPlan, PartResult, PartSettings, convert_part, part_root, read_part_result, write_json_atomic
-from .tfds_metadata import load_tfds_dataset
+from .tfds_metadata import TfdsDataset, load_tfds_dataset
 
 logger = logging.getLogger(__name__)
 
@@ -83,15 +83,14 @@ class ConversionReport:
 # ---- prepare --------------------------------------------------------------------------------------------
 
 
-def plan_parts(input_dir: Path, mapping_name: str, max_episodes: int | None) -> list[PartPlan]:
+def plan_parts(dataset: TfdsDataset, split: str, max_episodes: int | None) -> list[PartPlan]:
     """One part per shard, in shard order; with `max_episodes`, the first records up to that many."""
-    dataset = load_tfds_dataset(input_dir)
-    split = get_mapping(mapping_name).split
     plans, budget = [], max_episodes if max_episodes is not None else float("inf")
-    for index, (path, length) in enumerate(zip(dataset.shard_paths(split), dataset.split(split).shard_lengths, strict=True)):
+    for index, length in enumerate(dataset.split(split).shard_lengths):
         take = int(min(length, budget))
         if take <= 0:
             break
+        path = dataset.shard_path(split, index)  # only planned shards must exist: a partial download converts
         plans.append(PartPlan(index=index, shard=str(path), num_records=take, num_bytes=path.stat().st_size))
         budget -= take
     return plans
@@ -101,32 +100,23 @@ def is_finished_dataset(output: Path) -> bool:
     return (output / "meta" / "info.json").is_file() and not (output / WORK_DIR).exists()
 
 
+# What this converter (or LeRobot's writer) puts in OUTPUT; --overwrite deletes nothing else.
+_OUR_ENTRIES = {"meta", "data", "videos", "images", WORK_DIR}
+
+
 def prepare(options: ConversionOptions) -> tuple[list[PartPlan], PartSettings]:
     """Validate the input, claim OUTPUT (or find the conversion to resume there) and write the plan."""
-    # Validate the input and mapping before touching OUTPUT, so a typo in --input leaves OUTPUT alone.
     from .episode import EpisodeDecoder
 
+    # The input and mapping are checked before OUTPUT is touched, so a typo in --input deletes nothing.
     mapping = get_mapping(options.mapping)
-    EpisodeDecoder(mapping, load_tfds_dataset(options.input), options.image_size)
-    plans = plan_parts(options.input, options.mapping, options.max_episodes)
+    dataset = load_tfds_dataset(options.input)
+    EpisodeDecoder(mapping, dataset, options.image_size)
+    plans = plan_parts(dataset, mapping.split, options.max_episodes)
     if not plans:
         raise ConversionError(f"{options.input}: split {mapping.split!r} has no records to convert.")
-
-    output, work = options.output, options.output / WORK_DIR
-    if output.exists() and any(output.iterdir()):
-        if options.overwrite:
-            shutil.rmtree(output)
-        elif not options.resume:
-            what = "a finished dataset" if is_finished_dataset(output) else "files"
-            raise ConversionError(
-                f"Output {output} already holds {what}. Pass --resume to continue an interrupted conversion "
-                f"into it, or --overwrite to delete it and convert again."
-            )
-        elif not (work / "plan.json").is_file() and not is_finished_dataset(output):
-            raise ConversionError(
-                f"--resume: {output} holds no conversion in progress ({work / 'plan.json'} is missing) and no "
-                f"finished dataset; pass --overwrite to replace its contents."
-            )
+    _claim_output(options)
+    work = options.output / WORK_DIR
     settings = PartSettings(
         input_dir=str(options.input.resolve()),
         mapping=options.mapping,
@@ -136,9 +126,39 @@ def prepare(options: ConversionOptions) -> tuple[list[PartPlan], PartSettings]:
         use_videos=options.use_videos,
         skip_bad_episodes=options.skip_bad_episodes,
     )
-    if is_finished_dataset(output):
-        return plans, settings
-    # Everything that decides the content of the parts; a resume with other values would mix datasets.
+    if not is_finished_dataset(options.output):
+        _check_or_write_plan(work / "plan.json", plans, settings)
+    return plans, settings
+
+
+def _claim_output(options: ConversionOptions) -> None:
+    """Empty or absent OUTPUT: fine. Otherwise --overwrite deletes it, --resume needs our work in it."""
+    output = options.output
+    if not output.exists() or not any(output.iterdir()):
+        return
+    if options.overwrite:
+        foreign = sorted(p.name for p in output.iterdir() if p.name not in _OUR_ENTRIES)
+        if foreign:
+            raise ConversionError(
+                f"--overwrite: refusing to delete {output}: it holds {foreign[:5]}, which a conversion does not "
+                f"write. Point --output at a new folder or empty this one yourself."
+            )
+        shutil.rmtree(output)
+    elif not options.resume:
+        what = "a finished dataset" if is_finished_dataset(output) else "files"
+        raise ConversionError(
+            f"Output {output} already holds {what}. Pass --resume to continue an interrupted conversion "
+            f"into it, or --overwrite to delete it and convert again."
+        )
+    elif not (output / WORK_DIR / "plan.json").is_file() and not (output / REPORT_FILE).is_file():
+        raise ConversionError(
+            f"--resume: {output} holds neither a conversion in progress ({WORK_DIR}/plan.json) nor a dataset "
+            f"this converter finished ({REPORT_FILE}); pass --overwrite to replace it, or pick another --output."
+        )
+
+
+def _check_or_write_plan(plan_path: Path, plans: Sequence[PartPlan], settings: PartSettings) -> None:
+    # Everything that decides the content of the parts: a resume with other values would mix two datasets.
     plan_record = {
         "input_dir": settings.input_dir,
         "mapping": settings.mapping,
@@ -147,19 +167,17 @@ def prepare(options: ConversionOptions) -> tuple[list[PartPlan], PartSettings]:
         "use_videos": settings.use_videos,
         "parts": [asdict(p) for p in plans],
     }
-    plan_path = work / "plan.json"
-    if plan_path.is_file():
-        previous = json.loads(plan_path.read_text())
-        changed = sorted(k for k in plan_record if previous.get(k) != plan_record[k])
-        if changed:
-            raise ConversionError(
-                f"--resume: {output} holds a conversion started with other settings ({', '.join(changed)} differ, "
-                f"see {plan_path}). Resume with the same options, or pass --overwrite."
-            )
-    else:
-        work.mkdir(parents=True, exist_ok=True)
+    if not plan_path.is_file():
+        plan_path.parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(plan_path, plan_record)
-    return plans, settings
+        return
+    previous = json.loads(plan_path.read_text())
+    changed = sorted(k for k in plan_record if previous.get(k) != plan_record[k])
+    if changed:
+        raise ConversionError(
+            f"--resume: {plan_path.parent.parent} holds a conversion started with other settings "
+            f"({', '.join(changed)} differ, see {plan_path}). Resume with the same options, or pass --overwrite."
+        )
 
 
 # ---- parts ----------------------------------------------------------------------------------------------
@@ -183,7 +201,13 @@ def run_parts(plans: Sequence[PartPlan], settings: PartSettings, workers: int) -
     """Convert every part without a completion marker; return the results of all parts, in plan order."""
     todo = [p for p in plans if read_part_result(settings.work_dir, p.index) is None]
     done_episodes = sum(p.num_records for p in plans) - sum(p.num_records for p in todo)
-    bar = tqdm(total=sum(p.num_records for p in plans), initial=done_episodes, unit="episode", desc="Converting", dynamic_ncols=True)
+    bar = tqdm(
+        total=sum(p.num_records for p in plans),
+        initial=done_episodes,
+        unit="episode",
+        desc="Converting",
+        dynamic_ncols=True,
+    )
     try:
         if workers <= 1 or len(todo) <= 1:
             for plan in todo:
@@ -196,10 +220,14 @@ def run_parts(plans: Sequence[PartPlan], settings: PartSettings, workers: int) -
 
 
 def _run_parts_in_pool(todo: Sequence[PartPlan], settings: PartSettings, workers: int, bar: tqdm) -> None:
-    # spawn, not fork: the parent has imported torch and may hold threads, which fork does not copy safely.
-    context = multiprocessing.get_context("spawn")
+    # forkserver, not fork: the parent may hold threads (torch, tqdm), which fork does not copy safely. The
+    # server imports LeRobot once and forks each worker from that, instead of every worker importing it again.
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["lerobot.datasets.lerobot_dataset", "lerobot_robodreamer_converters.parts"])
     progress = context.Queue()
-    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context, initializer=_init_worker, initargs=(progress,)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(todo)), mp_context=context, initializer=_init_worker, initargs=(progress,)
+    ) as pool:
         pending = {pool.submit(_convert_part_in_worker, plan, settings) for plan in todo}
         try:
             while pending:
@@ -224,7 +252,9 @@ def _drain(progress, bar: tqdm) -> None:
 # ---- merge and publish ----------------------------------------------------------------------------------
 
 
-def merge_parts(plans: Sequence[PartPlan], results: Sequence[PartResult], settings: PartSettings, output: Path) -> ConversionReport:
+def merge_parts(
+    plans: Sequence[PartPlan], results: Sequence[PartResult], settings: PartSettings, output: Path
+) -> ConversionReport:
     """Aggregate the complete parts into `output` (via `.partial/merged`), write the side files, publish."""
     from lerobot.datasets.aggregate import aggregate_datasets
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
@@ -282,9 +312,10 @@ def convert(options: ConversionOptions) -> ConversionReport:
     datasets.disable_progress_bars()  # one bar per episode from `datasets` would bury ours
     start = time.perf_counter()
     plans, settings = prepare(options)
-    if is_finished_dataset(options.output):
+    if is_finished_dataset(options.output):  # only reached with --resume: _claim_output refuses otherwise
         logger.info("%s already holds the finished conversion; nothing to do.", options.output)
-        report = ConversionReport(**{k: v for k, v in _read_report(options.output).items() if k in ConversionReport.__dataclass_fields__})
+        saved = json.loads((options.output / REPORT_FILE).read_text())
+        report = ConversionReport(**{k: saved[k] for k in ConversionReport.__dataclass_fields__})
     else:
         results = run_parts(plans, settings, options.workers)
         report = merge_parts(plans, results, settings, options.output)
@@ -296,29 +327,56 @@ def convert(options: ConversionOptions) -> ConversionReport:
     return report
 
 
-def _read_report(output: Path) -> dict:
-    path = output / REPORT_FILE
-    return json.loads(path.read_text()) if path.is_file() else {"output": str(output), "episodes": 0, "frames": 0, "episodes_skipped": 0}
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="robodreamer-convert-rt1",
         description="Convert RT-1 / Open X-Embodiment RLDS episodes (TFDS TFRecord shards) into a LeRobotDataset v3, "
         "with the parsed language components in meta/robodreamer_components.json. No TensorFlow needed.",
     )
-    parser.add_argument("--input", type=Path, required=True, help="TFDS dataset directory, e.g. .../fractal20220817_data/0.1.0")
-    parser.add_argument("--output", type=Path, required=True, help="Folder of the LeRobotDataset to write (its root, holding meta/).")
-    parser.add_argument("--repo-id", required=True, help="Dataset repo id, e.g. local/rt1 or user/rt1 (used by --push-to-hub).")
-    parser.add_argument("--mapping", default="rt1", choices=sorted(MAPPINGS), help="Feature mapping of the source dataset (default: rt1).")
-    parser.add_argument("--max-episodes", type=int, default=None, help="Convert only the first N episodes (source records).")
+    parser.add_argument(
+        "--input", type=Path, required=True, help="TFDS dataset directory, e.g. .../fractal20220817_data/0.1.0"
+    )
+    parser.add_argument(
+        "--output", type=Path, required=True, help="Folder of the LeRobotDataset to write (its root, holding meta/)."
+    )
+    parser.add_argument(
+        "--repo-id", required=True, help="Dataset repo id, e.g. local/rt1 or user/rt1 (used by --push-to-hub)."
+    )
+    parser.add_argument(
+        "--mapping",
+        default="rt1",
+        choices=sorted(MAPPINGS),
+        help="Feature mapping of the source dataset (default: rt1).",
+    )
+    parser.add_argument(
+        "--max-episodes", type=int, default=None, help="Convert only the first N episodes (source records)."
+    )
     parser.add_argument("--workers", type=int, default=1, help="Processes converting shards in parallel (default: 1).")
     parser.add_argument("--resume", action="store_true", help="Continue an interrupted conversion in --output.")
     parser.add_argument("--overwrite", action="store_true", help="Delete whatever --output holds first.")
-    parser.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=None, help="Resize frames to H x W (default: the mapping's; RT-1 keeps its 256 x 320).")
-    parser.add_argument("--video", dest="use_videos", action=argparse.BooleanOptionalAction, default=True, help="Store the camera as AV1 video (default) or, with --no-video, as PNG images in the parquet files.")
-    parser.add_argument("--skip-bad-episodes", action="store_true", help="Skip (and report) episodes with a bad record instead of stopping.")
-    parser.add_argument("--push-to-hub", action="store_true", help="Upload the finished dataset to the Hugging Face Hub as --repo-id.")
+    parser.add_argument(
+        "--image-size",
+        type=int,
+        nargs=2,
+        metavar=("H", "W"),
+        default=None,
+        help="Resize frames to H x W (default: the mapping's; RT-1 keeps its 256 x 320).",
+    )
+    parser.add_argument(
+        "--video",
+        dest="use_videos",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="Store the camera as AV1 video (default) or, with --no-video, as PNG images in the parquet files.",
+    )
+    parser.add_argument(
+        "--skip-bad-episodes",
+        action="store_true",
+        help="Skip (and report) episodes with a bad record instead of stopping.",
+    )
+    parser.add_argument(
+        "--push-to-hub", action="store_true", help="Upload the finished dataset to the Hugging Face Hub as --repo-id."
+    )
     return parser
 
 

@@ -14,7 +14,6 @@ OUTPUT must be on a filesystem every node sees. datatrove is an optional depende
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -25,7 +24,7 @@ try:
     from datatrove.pipeline.base import PipelineStep
 except ImportError as e:  # only this front end needs it; the CLI converter never imports this module
     raise ImportError(
-        "The datatrove front end of the RT-1 converter needs datatrove: pip install -e \".[datatrove]\" "
+        'The datatrove front end of the RT-1 converter needs datatrove: pip install -e ".[datatrove]" '
         "(or pip install datatrove). For one machine, robodreamer-convert-rt1 --workers N needs nothing extra."
     ) from e
 
@@ -91,18 +90,33 @@ def make_executors(options: ConversionOptions, tasks: int, logs_dir: Path, slurm
     convert_step, merge_step = ConvertShards(plans, settings), MergeParts(plans, settings, options.output)
     tasks = max(1, min(tasks, len(plans)))
     if not slurm:
-        convert = LocalPipelineExecutor([convert_step], tasks=tasks, workers=options.workers, logging_dir=str(logs_dir / "convert"))
-        merge = LocalPipelineExecutor([merge_step], tasks=1, workers=1, logging_dir=str(logs_dir / "merge"), depends=convert)
+        convert = LocalPipelineExecutor(
+            [convert_step], tasks=tasks, workers=options.workers, logging_dir=str(logs_dir / "convert")
+        )
+        merge = LocalPipelineExecutor(
+            [merge_step], tasks=1, workers=1, logging_dir=str(logs_dir / "merge"), depends=convert
+        )
         return convert, merge
     from datatrove.executor.slurm import SlurmPipelineExecutor
 
     common = {"time": slurm_kwargs.pop("time", "08:00:00"), "partition": slurm_kwargs.pop("partition")}
     convert = SlurmPipelineExecutor(
-        [convert_step], tasks=tasks, logging_dir=str(logs_dir / "convert"), job_name="rt1_convert", **common, **slurm_kwargs
+        [convert_step],
+        tasks=tasks,
+        logging_dir=str(logs_dir / "convert"),
+        job_name="rt1_convert",
+        **common,
+        **slurm_kwargs,
     )
     merge = SlurmPipelineExecutor(
-        [merge_step], tasks=1, logging_dir=str(logs_dir / "merge"), job_name="rt1_merge", depends=convert, **common,
-        cpus_per_task=slurm_kwargs.get("cpus_per_task", 1), mem_per_cpu_gb=slurm_kwargs.get("mem_per_cpu_gb", 2),
+        [merge_step],
+        tasks=1,
+        logging_dir=str(logs_dir / "merge"),
+        job_name="rt1_merge",
+        depends=convert,
+        **common,
+        cpus_per_task=slurm_kwargs.get("cpus_per_task", 1),
+        mem_per_cpu_gb=slurm_kwargs.get("mem_per_cpu_gb", 2),
     )
     return convert, merge
 

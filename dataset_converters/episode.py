@@ -55,9 +55,15 @@ class EpisodeDecoder:
         self.mapping = mapping
         self.image_spec = self._check_spec(dataset.feature(mapping.image_key), kind="image", dtype="uint8")
         if len(self.image_spec.shape) != 3 or self.image_spec.shape[2] != 3 or self.image_spec.size is None:
-            raise ConversionError(f"features.json: {mapping.image_key} has shape {self.image_spec.shape}; expected (H, W, 3).")
+            raise ConversionError(
+                f"features.json: {mapping.image_key} has shape {self.image_spec.shape}; expected (H, W, 3)."
+            )
         self._check_spec(dataset.feature(mapping.instruction_key), kind="text", dtype="string")
-        parts = [*mapping.state_parts, *mapping.action_parts, *([mapping.gripper_action] if mapping.gripper_action else [])]
+        parts = [
+            *mapping.state_parts,
+            *mapping.action_parts,
+            *([mapping.gripper_action] if mapping.gripper_action else []),
+        ]
         self.part_sizes: dict[str, int] = {}
         for part in parts:
             spec = self._check_spec(dataset.feature(part.key), kind="tensor", dtype="float32")
@@ -88,8 +94,16 @@ class EpisodeDecoder:
                 "shape": (height, width, 3),
                 "names": ["height", "width", "channels"],
             },
-            OBS_STATE: {"dtype": "float32", "shape": (len(self.mapping.state_names),), "names": self.mapping.state_names},
-            ACTION: {"dtype": "float32", "shape": (len(self.mapping.action_names),), "names": self.mapping.action_names},
+            OBS_STATE: {
+                "dtype": "float32",
+                "shape": (len(self.mapping.state_names),),
+                "names": self.mapping.state_names,
+            },
+            ACTION: {
+                "dtype": "float32",
+                "shape": (len(self.mapping.action_names),),
+                "names": self.mapping.action_names,
+            },
         }
 
     def decode(self, payload: bytes, shard: str | Path, record_index: int) -> Episode:
@@ -115,7 +129,10 @@ class EpisodeDecoder:
             values = self._values(example, key, "float_list", bad)
             size = self.part_sizes[key]
             if len(values) != num_steps * size:
-                raise bad(key, f"{len(values)} values; expected shape ({num_steps}, {size}) = {num_steps * size} for {num_steps} steps")
+                raise bad(
+                    key,
+                    f"{len(values)} values; expected shape ({num_steps}, {size}) for {num_steps} steps",
+                )
             return values.reshape(num_steps, size)
 
         state = np.concatenate([part_values(p.key) for p in mapping.state_parts], axis=1)
@@ -149,9 +166,15 @@ class EpisodeDecoder:
         """JPEG bytes -> (H, W, 3) uint8 RGB at `self.image_size`."""
         bgr = cv2.imdecode(np.frombuffer(jpeg, dtype=np.uint8), cv2.IMREAD_COLOR)
         if bgr is None:
-            raise bad(self.mapping.image_key, f"step {step}: image bytes cannot be decoded as {self.image_spec.encoding or 'an image'}")
+            raise bad(
+                self.mapping.image_key,
+                f"step {step}: image bytes cannot be decoded as {self.image_spec.encoding or 'an image'}",
+            )
         if bgr.shape != self.image_spec.shape:
-            raise bad(self.mapping.image_key, f"step {step}: decoded image has shape {bgr.shape}; features.json says {self.image_spec.shape}")
+            raise bad(
+                self.mapping.image_key,
+                f"step {step}: decoded image has shape {bgr.shape}; features.json says {self.image_spec.shape}",
+            )
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         height, width = self.image_size
         if (height, width) != rgb.shape[:2]:

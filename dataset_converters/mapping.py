@@ -143,7 +143,10 @@ RT1 = register_mapping(
         state_parts=(
             # Tool (end-effector) pose in the robot base frame: position, then a quaternion in the
             # component order RT-1 stores it (not renamed to x/y/z/w, since the source does not say).
-            StepPart(_OBS + "base_pose_tool_reached", ("tool_x", "tool_y", "tool_z", "tool_q0", "tool_q1", "tool_q2", "tool_q3")),
+            StepPart(
+                _OBS + "base_pose_tool_reached",
+                ("tool_x", "tool_y", "tool_z", "tool_q0", "tool_q1", "tool_q2", "tool_q3"),
+            ),
             StepPart(_OBS + "gripper_closed", ("gripper_closed",)),
         ),
         action_parts=(

@@ -47,7 +47,9 @@ class PartResult:
     index: int
     episodes: int
     frames: int
-    skipped: list[dict] = field(default_factory=list)  # one per bad record: shard, record_index, key, reason, episodes_lost
+    skipped: list[dict] = field(
+        default_factory=list
+    )  # one per bad record: shard, record_index, key, reason, episodes_lost
 
     @property
     def episodes_skipped(self) -> int:
@@ -111,7 +113,13 @@ def convert_part(plan: PartPlan, settings: PartSettings, on_episode: Callable[[i
             raise error
         lost = 1 if error.shard_readable_after else plan.num_records - error.record_index
         result.skipped.append(
-            {"shard": error.shard, "record_index": error.record_index, "key": error.key, "reason": error.reason, "episodes_lost": lost}
+            {
+                "shard": error.shard,
+                "record_index": error.record_index,
+                "key": error.key,
+                "reason": error.reason,
+                "episodes_lost": lost,
+            }
         )
         on_episode(lost)
 
@@ -140,7 +148,9 @@ def convert_part(plan: PartPlan, settings: PartSettings, on_episode: Callable[[i
         if records_seen < plan.num_records:
             skip_or_raise(
                 BadRecordError(
-                    plan.shard, records_seen, "shardLengths",
+                    plan.shard,
+                    records_seen,
+                    "shardLengths",
                     f"shard ends after {records_seen} records; dataset_info.json promises at least {plan.num_records}",
                     shard_readable_after=False,
                 )

@@ -21,11 +21,17 @@ _TENSOR = "tensorflow_datasets.core.features.tensor_feature.Tensor"
 
 
 def _tensor(dtype: str, *shape: int) -> dict:
-    return {"pythonClassName": _TENSOR, "tensor": {"dtype": dtype, "encoding": "none", "shape": {"dimensions": [str(d) for d in shape]}}}
+    return {
+        "pythonClassName": _TENSOR,
+        "tensor": {"dtype": dtype, "encoding": "none", "shape": {"dimensions": [str(d) for d in shape]}},
+    }
 
 
 def _features_dict(features: dict) -> dict:
-    return {"pythonClassName": "tensorflow_datasets.core.features.features_dict.FeaturesDict", "featuresDict": {"features": features}}
+    return {
+        "pythonClassName": "tensorflow_datasets.core.features.features_dict.FeaturesDict",
+        "featuresDict": {"features": features},
+    }
 
 
 def rt1_features_json(image_shape: tuple[int, int, int] = (256, 320, 3)) -> dict:
@@ -33,9 +39,16 @@ def rt1_features_json(image_shape: tuple[int, int, int] = (256, 320, 3)) -> dict
     observation = {
         "image": {
             "pythonClassName": "tensorflow_datasets.core.features.image_feature.Image",
-            "image": {"dtype": "uint8", "encodingFormat": "jpeg", "shape": {"dimensions": [str(d) for d in image_shape]}},
+            "image": {
+                "dtype": "uint8",
+                "encodingFormat": "jpeg",
+                "shape": {"dimensions": [str(d) for d in image_shape]},
+            },
         },
-        "natural_language_instruction": {"pythonClassName": "tensorflow_datasets.core.features.text_feature.Text", "text": {}},
+        "natural_language_instruction": {
+            "pythonClassName": "tensorflow_datasets.core.features.text_feature.Text",
+            "text": {},
+        },
         "base_pose_tool_reached": _tensor("float32", 7),
         "gripper_closed": _tensor("float32", 1),
     }
@@ -44,8 +57,13 @@ def rt1_features_json(image_shape: tuple[int, int, int] = (256, 320, 3)) -> dict
         "rotation_delta": _tensor("float32", 3),
         "gripper_closedness_action": _tensor("float32", 1),
     }
-    step = _features_dict({"observation": _features_dict(observation), "action": _features_dict(action), "is_first": _tensor("bool")})
-    steps = {"pythonClassName": "tensorflow_datasets.core.features.dataset_feature.Dataset", "sequence": {"feature": step, "length": "-1"}}
+    step = _features_dict(
+        {"observation": _features_dict(observation), "action": _features_dict(action), "is_first": _tensor("bool")}
+    )
+    steps = {
+        "pythonClassName": "tensorflow_datasets.core.features.dataset_feature.Dataset",
+        "sequence": {"feature": step, "length": "-1"},
+    }
     return _features_dict({"steps": steps})
 
 

@@ -63,27 +63,28 @@ class TfdsDataset:
         return self.splits[name]
 
     def shard_paths(self, split: str) -> list[Path]:
-        """Paths of the shards of `split`, in shard order; raises ConversionError naming a missing one."""
+        """Paths of all shards of `split`, in shard order; raises ConversionError naming a missing one."""
+        return [self.shard_path(split, index) for index in range(len(self.split(split).shard_lengths))]
+
+    def shard_path(self, split: str, index: int) -> Path:
+        """Path of shard `index` of `split`, from the filepathTemplate; raises ConversionError if it is missing."""
         info = self.split(split)
         num_shards = len(info.shard_lengths)
-        paths = []
-        for index in range(num_shards):
-            filename = info.filepath_template.format(
-                DATASET=self.name,
-                SPLIT=split,
-                FILEFORMAT=self.file_format,
-                SHARD_INDEX=index,
-                NUM_SHARDS=num_shards,
-                SHARD_X_OF_Y=f"{index:05d}-of-{num_shards:05d}",
+        filename = info.filepath_template.format(
+            DATASET=self.name,
+            SPLIT=split,
+            FILEFORMAT=self.file_format,
+            SHARD_INDEX=index,
+            NUM_SHARDS=num_shards,
+            SHARD_X_OF_Y=f"{index:05d}-of-{num_shards:05d}",
+        )
+        path = self.root / filename
+        if not path.is_file():
+            raise ConversionError(
+                f"Shard {index} of split {split!r} is missing: expected {path} "
+                f"(from filepathTemplate {info.filepath_template!r} in dataset_info.json)."
             )
-            path = self.root / filename
-            if not path.is_file():
-                raise ConversionError(
-                    f"Shard {index} of split {split!r} is missing: expected {path} "
-                    f"(from filepathTemplate {info.filepath_template!r} in dataset_info.json)."
-                )
-            paths.append(path)
-        return paths
+        return path
 
     def feature(self, key: str) -> FeatureSpec:
         if key not in self.features:
@@ -106,7 +107,9 @@ def load_tfds_dataset(root: str | Path) -> TfdsDataset:
     features_json = _read_json(root / "features.json")
     file_format = info.get("fileFormat", "tfrecord")
     if file_format != "tfrecord":
-        raise ConversionError(f"{root / 'dataset_info.json'}: fileFormat is {file_format!r}; only 'tfrecord' is supported.")
+        raise ConversionError(
+            f"{root / 'dataset_info.json'}: fileFormat is {file_format!r}; only 'tfrecord' is supported."
+        )
     splits = {}
     for split in info.get("splits", []):
         if "shardLengths" not in split:
@@ -156,7 +159,9 @@ def _flatten(node: dict, prefix: str, per_step: bool, out: dict[str, FeatureSpec
         out[key] = FeatureSpec(key, "tensor", spec["dtype"], _shape(spec), per_step, spec.get("encoding"))
     elif "image" in node:
         spec = node["image"]
-        out[key] = FeatureSpec(key, "image", spec.get("dtype", "uint8"), _shape(spec), per_step, spec.get("encodingFormat"))
+        out[key] = FeatureSpec(
+            key, "image", spec.get("dtype", "uint8"), _shape(spec), per_step, spec.get("encodingFormat")
+        )
     elif "text" in node:
         out[key] = FeatureSpec(key, "text", "string", (), per_step)
     else:

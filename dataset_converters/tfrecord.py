@@ -55,15 +55,18 @@ def read_records(path: str | Path) -> Iterator[tuple[int, bytes | BadRecordError
         while remaining > 0:
             header = f.read(_HEADER.size)
             remaining -= len(header)
+            fault = None  # (part, reason) of a fault that ends the shard
             if len(header) < _HEADER.size:
-                yield index, _fatal(path, index, "length", f"file ends inside the 12-byte record header ({len(header)} bytes left)")
-                return
-            length, length_crc = _HEADER.unpack(header)
-            if masked_crc32c(header[:8]) != length_crc:
-                yield index, _fatal(path, index, "length_crc", "masked CRC-32C of the length field does not match")
-                return
-            if length + _FOOTER.size > remaining:
-                yield index, _fatal(path, index, "payload", f"record declares {length} payload bytes, only {max(remaining - _FOOTER.size, 0)} left (truncated shard)")
+                fault = "length", f"file ends inside the 12-byte record header ({len(header)} bytes left)"
+            else:
+                length, length_crc = _HEADER.unpack(header)
+                if masked_crc32c(header[:8]) != length_crc:
+                    # Checked before the length is used: a corrupt length must not drive a huge read.
+                    fault = "length_crc", "masked CRC-32C of the length field does not match"
+                elif length + _FOOTER.size > remaining:
+                    fault = "payload", f"record declares {length} payload bytes, {remaining} left (truncated shard)"
+            if fault is not None:
+                yield index, BadRecordError(path, index, *fault, shard_readable_after=False)
                 return
             payload = f.read(length)
             (payload_crc,) = _FOOTER.unpack(f.read(_FOOTER.size))
@@ -75,17 +78,15 @@ def read_records(path: str | Path) -> Iterator[tuple[int, bytes | BadRecordError
             index += 1
 
 
-def _fatal(path: Path, index: int, key: str, reason: str) -> BadRecordError:
-    return BadRecordError(path, index, key, reason, shard_readable_after=False)
-
-
 def write_tfrecord(path: str | Path, payloads: Iterable[bytes]) -> int:
     """Write `payloads` as a TFRecord file (for fixtures and benchmarks). Returns the number of records."""
     written = 0
     with open(path, "wb") as f:
         for payload in payloads:
             header = struct.pack("<Q", len(payload))
-            frame = header + struct.pack("<I", masked_crc32c(header)) + payload + struct.pack("<I", masked_crc32c(payload))
+            frame = (
+                header + struct.pack("<I", masked_crc32c(header)) + payload + struct.pack("<I", masked_crc32c(payload))
+            )
             f.write(frame)
             written += 1
     return written

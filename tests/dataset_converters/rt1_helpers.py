@@ -62,7 +62,9 @@ def episode_contents(root: Path) -> list[dict]:
                 "task": {f["task"] for f in frames},
                 "state": np.stack([f["observation.state"].numpy() for f in frames]),
                 "action": np.stack([f["action"].numpy() for f in frames]),
-                "images": np.stack([(f["observation.images.image"].numpy() * 255).round().astype(np.uint8) for f in frames]),
+                "images": np.stack(
+                    [(f["observation.images.image"].numpy() * 255).round().astype(np.uint8) for f in frames]
+                ),
             }
         )
     return episodes

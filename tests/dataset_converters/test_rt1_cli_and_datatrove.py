@@ -26,7 +26,9 @@ def test_console_script_converts_the_sample(rt1_sample, tmp_path):
     output = tmp_path / "rt1_sample"
     command = [console_script(), "--input", str(rt1_sample), "--output", str(output), "--repo-id", "local/test_rt1",
                "--no-video", "--max-episodes", "2"]  # fmt: skip
-    result = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=300)
+    result = subprocess.run(
+        command, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=300
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Wrote 2 episodes" in result.stdout
     assert load_dataset(output).num_episodes == 2

@@ -27,7 +27,7 @@ def source_episodes(sample_dir) -> list[dict]:
     for payload in iter_records(shard):
         example = parse_example(payload)
 
-        def values(key, size):
+        def values(key, size, example=example):
             return feature_values(example, key).reshape(-1, size)
 
         episodes.append(
@@ -35,7 +35,11 @@ def source_episodes(sample_dir) -> list[dict]:
                 "task": feature_values(example, "steps/observation/natural_language_instruction")[0].decode(),
                 "jpegs": feature_values(example, "steps/observation/image"),
                 "state": np.concatenate(
-                    [values("steps/observation/base_pose_tool_reached", 7), values("steps/observation/gripper_closed", 1)], axis=1
+                    [
+                        values("steps/observation/base_pose_tool_reached", 7),
+                        values("steps/observation/gripper_closed", 1),
+                    ],
+                    axis=1,
                 ),
                 "world_vector": values("steps/action/world_vector", 3),
                 "rotation_delta": values("steps/action/rotation_delta", 3),

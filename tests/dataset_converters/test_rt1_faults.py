@@ -32,23 +32,44 @@ def _set(key, value):
 
 # name -> (edit of episode BAD's feature dict or None, edit of the shard's bytes or None, expected key, episodes lost)
 FAULTS = {
-    "payload-crc": (None, lambda data, start: data[:start + 20] + bytes([data[start + 20] ^ 0xFF]) + data[start + 21:], "payload_crc", 1),
-    "length-crc": (None, lambda data, start: data[:start + 8] + b"\0\0\0\0" + data[start + 12:], "length_crc", 2),
-    "truncated": (None, lambda data, start: data[:start + 100], "payload", 2),
+    "payload-crc": (
+        None,
+        lambda data, start: data[: start + 20] + bytes([data[start + 20] ^ 0xFF]) + data[start + 21 :],
+        "payload_crc",
+        1,
+    ),
+    "length-crc": (None, lambda data, start: data[: start + 8] + b"\0\0\0\0" + data[start + 12 :], "length_crc", 2),
+    "truncated": (None, lambda data, start: data[: start + 100], "payload", 2),
     "not-an-example": ("replace", None, "tf.train.Example", 1),
     "missing-feature": (_drop("steps/action/world_vector"), None, "steps/action/world_vector", 1),
     "wrong-shape": (
-        _set("steps/observation/base_pose_tool_reached", lambda ep: ep["steps/observation/base_pose_tool_reached"][:, :6]),
-        None, "steps/observation/base_pose_tool_reached", 1,
+        _set(
+            "steps/observation/base_pose_tool_reached", lambda ep: ep["steps/observation/base_pose_tool_reached"][:, :6]
+        ),
+        None,
+        "steps/observation/base_pose_tool_reached",
+        1,
     ),
-    "wrong-kind": (_set("steps/action/rotation_delta", lambda ep: [b"abc"] * 4), None, "steps/action/rotation_delta", 1),
+    "wrong-kind": (
+        _set("steps/action/rotation_delta", lambda ep: [b"abc"] * 4),
+        None,
+        "steps/action/rotation_delta",
+        1,
+    ),
     "bad-jpeg": (
-        _set("steps/observation/image", lambda ep: ep["steps/observation/image"][:2] + [b"\xff\xd8 not a jpeg"] + ep["steps/observation/image"][3:]),
-        None, "steps/observation/image", 1,
+        _set(
+            "steps/observation/image",
+            lambda ep: ep["steps/observation/image"][:2] + [b"\xff\xd8 not a jpeg"] + ep["steps/observation/image"][3:],
+        ),
+        None,
+        "steps/observation/image",
+        1,
     ),
     "wrong-image-size": (
         _set("steps/observation/image", lambda ep: tiny_image_of_other_size(len(ep["steps/observation/image"]))),
-        None, "steps/observation/image", 1,
+        None,
+        "steps/observation/image",
+        1,
     ),
 }
 
@@ -69,7 +90,9 @@ def write_faulty_dataset(root, fault: str):
     elif edit_episode is not None:
         edit_episode(episodes[BAD])
         records[BAD] = make_example(episodes[BAD])
-    dataset = write_tfds_dataset(root / "fractal20220817_data" / "0.1.0", [records], features=rt1_features_json(TINY_IMAGE))
+    dataset = write_tfds_dataset(
+        root / "fractal20220817_data" / "0.1.0", [records], features=rt1_features_json(TINY_IMAGE)
+    )
     shard = next(dataset.glob("*.tfrecord-*"))
     if edit_bytes is not None:
         start = 12 + len(records[0]) + 4  # first byte of record BAD's frame
@@ -117,12 +140,16 @@ def test_shard_shorter_than_dataset_info_says(tmp_path):
 
 
 def test_all_episodes_bad_is_an_error(tmp_path):
-    root = write_tfds_dataset(tmp_path / "tfds" / "0.1.0", [[b"not an example"]], features=rt1_features_json(TINY_IMAGE))
+    root = write_tfds_dataset(
+        tmp_path / "tfds" / "0.1.0", [[b"not an example"]], features=rt1_features_json(TINY_IMAGE)
+    )
     with pytest.raises(ConversionError, match=r"(?s)No episode .* could be converted.*record 0: tf\.train\.Example"):
         run_convert(root, tmp_path / "out", skip_bad_episodes=True)
 
 
 def test_mapping_for_another_dataset_is_refused(tmp_path):
-    root = write_tfds_dataset(tmp_path / "bridge" / "0.1.0", [[tiny_episode(0)]], features=rt1_features_json(TINY_IMAGE), name="bridge")
+    root = write_tfds_dataset(
+        tmp_path / "bridge" / "0.1.0", [[tiny_episode(0)]], features=rt1_features_json(TINY_IMAGE), name="bridge"
+    )
     with pytest.raises(ConversionError, match=r"Mapping 'rt1' is for TFDS dataset 'fractal20220817_data'.*'bridge'"):
         run_convert(root, tmp_path / "out")

@@ -8,8 +8,21 @@ import numpy as np
 import pytest
 
 from lerobot_robodreamer_converters.errors import ConversionError
-from lerobot_robodreamer_converters.example_proto import DecodeError, feature_kind, feature_values, make_example, parse_example
-from lerobot_robodreamer_converters.mapping import RT1, RLDSMapping, StepPart, absolute_gripper_target, get_mapping, register_mapping
+from lerobot_robodreamer_converters.example_proto import (
+    DecodeError,
+    feature_kind,
+    feature_values,
+    make_example,
+    parse_example,
+)
+from lerobot_robodreamer_converters.mapping import (
+    RT1,
+    RLDSMapping,
+    StepPart,
+    absolute_gripper_target,
+    get_mapping,
+    register_mapping,
+)
 from lerobot_robodreamer_converters.tfds_metadata import load_tfds_dataset
 
 
@@ -94,8 +107,16 @@ def test_rt1_mapping_names_every_dimension():
 def test_mapping_rejects_unknown_gripper_convention():
     with pytest.raises(ValueError, match="gripper_convention"):
         RLDSMapping(
-            name="x", tfds_name="x", image_key="i", instruction_key="t", state_parts=(), action_parts=(),
-            gripper_action=StepPart("g", ("g",)), gripper_convention="binary", fps=5, robot_type="r",
+            name="x",
+            tfds_name="x",
+            image_key="i",
+            instruction_key="t",
+            state_parts=(),
+            action_parts=(),
+            gripper_action=StepPart("g", ("g",)),
+            gripper_convention="binary",
+            fps=5,
+            robot_type="r",
         )
 
 

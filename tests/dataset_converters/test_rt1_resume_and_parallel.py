@@ -66,7 +66,9 @@ def test_resume_after_interrupted_merge(clean_run, tmp_path, monkeypatch):
     dataset, clean = clean_run
     output = tmp_path / "out"
     with monkeypatch.context() as patch:
-        patch.setattr(lerobot.datasets.aggregate, "aggregate_datasets", lambda **kw: (_ for _ in ()).throw(Interrupted()))
+        patch.setattr(
+            lerobot.datasets.aggregate, "aggregate_datasets", lambda **kw: (_ for _ in ()).throw(Interrupted())
+        )
         with pytest.raises(Interrupted):
             run_convert(dataset, output)
     calls = count_decodes(monkeypatch)
@@ -94,8 +96,10 @@ def test_foreign_output_is_refused(clean_run, tmp_path):
     (tmp_path / "out" / "notes.txt").write_text("mine")
     with pytest.raises(ConversionError, match=r"already holds files"):
         run_convert(dataset, tmp_path / "out")
-    with pytest.raises(ConversionError, match=r"--resume: .* holds no conversion in progress"):
+    with pytest.raises(ConversionError, match=r"--resume: .* holds neither a conversion in progress"):
         run_convert(dataset, tmp_path / "out", resume=True)
+    with pytest.raises(ConversionError, match=r"--overwrite: refusing to delete .*notes\.txt"):
+        run_convert(dataset, tmp_path / "out", overwrite=True)
     assert (tmp_path / "out" / "notes.txt").read_text() == "mine"
 
 

@@ -97,6 +97,13 @@ def test_truncated_shard(tmp_path, cut, key):
 def test_bad_record_error_survives_pickling():
     import pickle
 
-    error = pickle.loads(pickle.dumps(BadRecordError("s.tfrecord", 7, "steps/observation/image", "bad", shard_readable_after=False)))
-    assert (error.shard, error.record_index, error.key, error.shard_readable_after) == ("s.tfrecord", 7, "steps/observation/image", False)
+    error = pickle.loads(
+        pickle.dumps(BadRecordError("s.tfrecord", 7, "steps/observation/image", "bad", shard_readable_after=False))
+    )
+    assert (error.shard, error.record_index, error.key, error.shard_readable_after) == (
+        "s.tfrecord",
+        7,
+        "steps/observation/image",
+        False,
+    )
     assert str(error) == "s.tfrecord: record 7: steps/observation/image: bad"

@@ -1,0 +1,124 @@
+"""Throughput and memory of `robodreamer-convert-rt1` on a synthetic multi-shard RT-1 dataset.
+
+Builds the dataset by replicating the records of the TFDS-written sample (shared/fixtures/rt1_tfds_sample)
+into `--shards` shards of `--episodes-per-shard` episodes, converts it with 1 and 2 workers (default video
+storage; `--no-video` adds image-storage runs), and reports episodes/s, frames/s, MB/s of TFRecord input
+and the peak RSS of the largest process. Each run is a fresh Python process so that its peak RSS is its own.
+Measures; asserts nothing. Writes benchmarks/results/convert_rt1.json and prints an estimate for full RT-1.
+
+    .venv/bin/python benchmarks/bench_convert_rt1.py            # 4 shards x 16 episodes, workers 1 and 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = Path("fixtures") / "rt1_tfds_sample" / "fractal20220817_data" / "0.1.0"
+RT1_EPISODES, RT1_GIB = 87_212, 111  # the published train split (see shared/notes/rt1-rlds.md)
+
+# Runs in the child: one conversion, then its own peak RSS and that of its worker processes.
+CHILD = """
+import json, resource, sys, time
+from pathlib import Path
+from lerobot_robodreamer_converters.convert_rt1 import ConversionOptions, convert
+args = json.loads(sys.argv[1])
+start = time.perf_counter()
+report = convert(ConversionOptions(input=Path(args["input"]), output=Path(args["output"]), repo_id="local/bench_rt1",
+                                   workers=args["workers"], use_videos=args["use_videos"]))
+seconds = time.perf_counter() - start
+kib = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+print(json.dumps({"seconds": seconds, "episodes": report.episodes, "frames": report.frames,
+                  "input_bytes": report.input_bytes, "peak_rss_mib": kib / 1024}))
+"""
+
+
+def find_sample() -> Path:
+    for shared in (os.environ.get("ROBODREAMER_SHARED"), REPO.parent / "shared"):
+        if shared and (Path(shared) / SAMPLE / "dataset_info.json").is_file():
+            return Path(shared) / SAMPLE
+    sys.exit(f"RT-1 sample not found under {REPO.parent / 'shared'}; set ROBODREAMER_SHARED.")
+
+
+def run_one(input_dir: Path, output: Path, workers: int, use_videos: bool) -> dict:
+    args = json.dumps({"input": str(input_dir), "output": str(output), "workers": workers, "use_videos": use_videos})
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    result = subprocess.run([sys.executable, "-c", CHILD, args], capture_output=True, text=True, env=env, check=False)
+    if result.returncode != 0:
+        sys.exit(f"conversion failed:\n{result.stderr[-4000:]}")
+    measured = json.loads(result.stdout.strip().splitlines()[-1])
+    seconds = measured["seconds"]
+    return {
+        "workers": workers,
+        "storage": "video" if use_videos else "image",
+        **measured,
+        "episodes_per_s": measured["episodes"] / seconds,
+        "frames_per_s": measured["frames"] / seconds,
+        "input_mb_per_s": measured["input_bytes"] / 1e6 / seconds,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--shards", type=int, default=4)
+    parser.add_argument("--episodes-per-shard", type=int, default=16)
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--no-video", action="store_true", help="Also measure image (PNG) storage.")
+    parser.add_argument("--output", type=Path, default=REPO / "benchmarks" / "results" / "convert_rt1.json")
+    args = parser.parse_args()
+
+    from lerobot_robodreamer_converters.testing import replicate_tfds_dataset
+
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="bench_rt1_") as tmp:
+        source = replicate_tfds_dataset(
+            find_sample(), Path(tmp) / "fractal20220817_data" / "0.1.0", args.shards, args.episodes_per_shard
+        )
+        storages = [True, False] if args.no_video else [True]
+        for use_videos in storages:
+            for workers in args.workers:
+                run = run_one(source, Path(tmp) / f"out_{workers}_{use_videos}", workers, use_videos)
+                runs.append(run)
+                print(
+                    f"workers={workers} {run['storage']}: {run['episodes']} episodes in {run['seconds']:.1f} s = "
+                    f"{run['episodes_per_s']:.2f} episodes/s, {run['frames_per_s']:.1f} frames/s, "
+                    f"{run['input_mb_per_s']:.2f} MB/s input, peak RSS {run['peak_rss_mib']:.0f} MiB"
+                )
+
+    best = max((r for r in runs if r["storage"] == "video"), key=lambda r: r["episodes_per_s"])
+    by_episodes_h = RT1_EPISODES / best["episodes_per_s"] / 3600
+    by_bytes_h = RT1_GIB * 2**30 / 1e6 / best["input_mb_per_s"] / 3600
+    estimate = {
+        "workers": best["workers"],
+        "hours_by_episodes_per_s": by_episodes_h,
+        "hours_by_input_mb_per_s": by_bytes_h,
+        "note": "Synthetic sample episodes are shorter and their JPEGs far smaller than RT-1's, so the "
+        "MB/s-based figure is optimistic; the episodes/s one assumes sample-length episodes. Scales with cores.",
+    }
+    print(
+        f"Full RT-1 ({RT1_EPISODES:,} episodes, ~{RT1_GIB} GiB) on this machine with {best['workers']} workers: "
+        f"~{by_episodes_h:.0f} h at the measured episodes/s, ~{by_bytes_h:.1f} h at the measured input MB/s."
+    )
+    result = {
+        "command": "python benchmarks/bench_convert_rt1.py " + " ".join(sys.argv[1:]),
+        "dataset": {"shards": args.shards, "episodes_per_shard": args.episodes_per_shard, "source": str(SAMPLE)},
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+        "date": time.strftime("%Y-%m-%d"),
+        "runs": runs,
+        "full_rt1_estimate": estimate,
+    }
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"Saved {args.output}")
+
+
+if __name__ == "__main__":
+    main()
