@@ -1,0 +1,180 @@
+"""A scripted expert that solves every template from privileged simulator state.
+
+Carry verbs (pick, move, put, place): approach above X, descend, close until both fingers hold X,
+lift, travel at a safe height, lower onto the destination surface, open. Push: close the fingers
+into a paddle, descend behind X on the line to the destination, and push with position feedback on X.
+Each step it returns the env action (4,) for a proportional move towards the phase's waypoint,
+saturated at the env's ``max_displacement``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .layout import PUSHER_BACKOFF
+from .tasks import BLOCK_HALF
+from .world import BOWL_FLOOR
+
+HOVER_Z = 0.15  # empty-gripper travel height of the TCP (fingertips 3.5 cm above block tops)
+CARRY_Z = 0.19  # travel height with a block: its bottom ~11 cm above a stacked block
+LIFT_DONE_Z = 0.14  # start travelling once the carried block's bottom is this high (TCP z)
+PUSH_Z = 0.05  # TCP height while pushing: the palm passes over the block tops
+PUSH_CONTACT = 0.06  # TCP-to-block-centre distance along the push direction at contact (slightly long)
+PUSH_STEP = 0.02  # block advance per step while pushing (m); smaller near the goal
+PUSH_DONE_TOL = 0.008  # stop pushing when X is this close to its destination
+PUSH_LOST = 0.035  # lateral TCP offset from the push line at which the expert re-approaches
+RELEASE_GAP = 0.006  # height of the carried block's bottom above the destination surface at release
+REACH_TOL = 0.003  # waypoint reached (m)
+GRASP_TIMEOUT = 5  # steps of closing without a grasp before re-approaching
+MAX_RETRIES = 3
+
+
+@dataclass
+class ScriptedExpert:
+    """Call `act()` once per env step after `env.reset()`; `done` turns True after the release."""
+
+    env: object
+    phase: str = "approach"
+    wait: int = 0
+    retries: int = 0
+    done: bool = False
+    _target: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        self.env = getattr(self.env, "unwrapped", self.env)
+        ins = self.env.instruction
+        self.push = ins.verb == "push"
+        self.carry_to = None if ins.verb == "pick" else self.env.expert_target()
+        self.leg, self.legs, self.axes = 0, [], []
+        if self.push:
+            self.legs = self.env.push_plan() or [self.carry_to]
+            start = self._x()[:2]
+            for end in self.legs:
+                d = end - start
+                self.axes.append(d / max(float(np.linalg.norm(d)), 1e-9))
+                start = end
+
+    # --- helpers -----------------------------------------------------------------------------------
+    def _x(self) -> np.ndarray:
+        return self.env.scene_state().positions[self.env.instruction.obj]
+
+    def _move(self, waypoint: np.ndarray, close: bool) -> np.ndarray:
+        delta = (np.asarray(waypoint, dtype=float) - self.env.tcp) / self.env.max_displacement
+        n = float(np.max(np.abs(delta)))
+        if n > 1.0:  # keep the direction, saturate the largest axis
+            delta = delta / n
+        return np.r_[delta, 1.0 if close else -1.0].astype(np.float32)
+
+    def _over(self, waypoint: np.ndarray, close: bool) -> np.ndarray:
+        """Move to `waypoint`, rising to the travel height first when low and far (not dragging blocks)."""
+        tcp = self.env.tcp
+        if tcp[2] < waypoint[2] - 0.02 or (
+            tcp[2] < HOVER_Z - 0.02 and float(np.linalg.norm(tcp[:2] - waypoint[:2])) > 0.02
+        ):
+            return self._move(np.r_[tcp[:2], max(HOVER_Z, waypoint[2])], close)
+        return self._move(waypoint, close)
+
+    def _reached(self, waypoint: np.ndarray) -> bool:
+        return float(np.max(np.abs(self.env.tcp - waypoint))) <= REACH_TOL
+
+    # --- policy ------------------------------------------------------------------------------------
+    def act(self) -> np.ndarray:
+        return self._act_push() if self.push else self._act_carry()
+
+    def _act_carry(self) -> np.ndarray:
+        env, x = self.env, self._x()
+        ins = env.instruction
+        if self.phase == "approach":
+            wp = np.r_[x[:2], HOVER_Z]
+            if self._reached(wp):
+                self.phase = "descend"
+            return self._over(wp, close=False)
+        if self.phase == "descend":
+            wp = np.r_[x[:2], x[2]]
+            if self._reached(wp):
+                self.phase, self.wait = "close", 0
+            return self._move(wp, close=False)
+        if self.phase == "close":
+            self.wait += 1
+            if env.grasped == ins.obj:
+                self.phase = "lift"
+            elif self.wait > GRASP_TIMEOUT:
+                self._retry()
+            return self._move(env.tcp, close=True)
+        if self.phase == "lift":
+            wp = np.r_[env.tcp[:2], CARRY_Z]
+            if env.tcp[2] >= LIFT_DONE_Z and self.carry_to is not None:
+                self.phase = "travel"
+            return self._move(wp, close=True)
+        offset = env.tcp - x  # the block may hang off-centre in the fingers
+        if self.phase == "travel":
+            wp = np.r_[self.carry_to + offset[:2], CARRY_Z]
+            if self._reached(wp):
+                self.phase = "lower"
+            return self._move(wp, close=True)
+        if self.phase == "lower":
+            wp = np.r_[self.carry_to + offset[:2], self._surface_z() + BLOCK_HALF + RELEASE_GAP + offset[2]]
+            if self._reached(wp):
+                self.phase, self.wait = "release", 0
+            return self._move(wp, close=True)
+        if self.phase == "release":
+            self.wait += 1
+            if self.wait >= 2:
+                self.phase, self.done = "retreat", True
+            return self._move(env.tcp, close=False)
+        return self._move(np.r_[env.tcp[:2], HOVER_Z], close=False)  # retreat
+
+    def _surface_z(self) -> float:
+        ins = self.env.instruction
+        if ins.relation == "on":
+            return float(self.env.scene_state().positions[ins.ref][2]) + BLOCK_HALF
+        if ins.relation == "into bowl":
+            return BOWL_FLOOR
+        return 0.0
+
+    def _retry(self) -> None:
+        self.retries += 1
+        self.phase = "approach" if self.retries <= MAX_RETRIES else "retreat"
+        self.done = self.retries > MAX_RETRIES
+
+    def _act_push(self) -> np.ndarray:
+        env, x = self.env, self._x()
+        if self.leg >= len(self.legs):
+            self.phase, self.done = "retreat", True
+            return self._move(np.r_[env.tcp[:2], HOVER_Z], close=True)
+        end = self.legs[self.leg]
+        u = self.axes[self.leg]
+        remaining = float(np.dot(end - x[:2], u))
+        if self.phase in ("approach", "descend"):
+            behind = x[:2] - PUSHER_BACKOFF * u
+            wp = np.r_[behind, HOVER_Z if self.phase == "approach" else PUSH_Z]
+            if self._reached(wp):
+                self.phase = "descend" if self.phase == "approach" else "push"
+            return self._over(wp, close=True)
+        # push: keep the paddle centred behind X on the leg's axis, advance X by at most PUSH_STEP
+        rel = env.tcp[:2] - x[:2]
+        lateral = abs(float(rel[0] * u[1] - rel[1] * u[0]))
+        if remaining <= PUSH_DONE_TOL:
+            self.leg += 1
+            self.phase = "approach"
+            return self._move(np.r_[env.tcp[:2] - 0.01 * u, env.tcp[2]], close=True)
+        if lateral > PUSH_LOST or float(np.dot(rel, u)) > 0:
+            self._retry()
+            return self._move(np.r_[env.tcp[:2], HOVER_Z], close=True)
+        return self._move(np.r_[x[:2] + u * (min(remaining, PUSH_STEP) - PUSH_CONTACT), PUSH_Z], close=True)
+
+
+def run_expert(env, max_steps: int | None = None) -> tuple[bool, int]:
+    """Run the expert on an env that was just reset until the episode ends. Returns (success, steps)."""
+    base = getattr(env, "unwrapped", env)
+    expert = ScriptedExpert(base)
+    limit = max_steps if max_steps is not None else base._max_episode_steps
+    success = False
+    for t in range(limit):
+        _, _, terminated, truncated, info = env.step(expert.act())
+        success = success or bool(info["is_success"])
+        if terminated or truncated:
+            return success, t + 1
+    return success, limit

@@ -1,0 +1,101 @@
+"""The ``robodreamer_tabletop`` EnvConfig: the tabletop benchmark for ``lerobot-eval``.
+
+    lerobot-eval --policy.path=OUT/checkpoints/last/pretrained_model --env.type=robodreamer_tabletop \\
+        --env.task=test_unseen --eval.n_episodes=4 --eval.batch_size=4 --policy.device=cpu
+
+``--env.task`` is a split name (``train``, ``test_unseen``, ``test_seen``), one template instruction,
+or a comma-separated list of them. Every instruction becomes its own suite (``{instruction: {0: vec}}``),
+so ``eval_info.json`` reports ``pc_success`` per instruction under ``per_group`` and over all of them
+under ``overall``; ``--eval.n_episodes`` counts episodes *per instruction*. Evaluation seeds
+(``--seed``, default 1000) stay below the demonstrations' ``DEMO_SEED_BASE``.
+
+Import-light: no mujoco and no env module until `create_envs` builds the envs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import partial
+
+import gymnasium as gym
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.utils import _LazyAsyncVectorEnv, freeze_after_episode_end
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+
+from .split import DEFAULT_SPLIT, resolve_task
+from .world import CONTROL_HZ
+
+ENV_TYPE = "robodreamer_tabletop"
+
+
+def make_tabletop_env(instruction: str, **kwargs) -> gym.Env:
+    """Module-level factory (picklable for AsyncVectorEnv workers)."""
+    from .env import RoboDreamerTabletopEnv
+
+    return RoboDreamerTabletopEnv(task=instruction, **kwargs)
+
+
+@EnvConfig.register_subclass(ENV_TYPE)
+@dataclass
+class RoboDreamerTabletopEnvConfig(EnvConfig):
+    """Config of the tabletop benchmark; fields other than `task` mirror `RoboDreamerTabletopEnv`."""
+
+    task: str | None = "test_unseen"
+    fps: int = CONTROL_HZ
+    episode_length: int = 80
+    image_size: int = 64
+    n_distractors: int = 0
+    max_displacement: float = 0.04
+    split_version: str = DEFAULT_SPLIT
+    # Evaluate only the first N instructions of `task` (quick checks); None = all of them.
+    max_instructions: int | None = None
+    features: dict[str, PolicyFeature] = field(
+        default_factory=lambda: {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)),
+        }
+    )
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "pixels": OBS_IMAGE}
+    )
+
+    def __post_init__(self):
+        if self.fps != CONTROL_HZ:
+            raise ValueError(f"fps={self.fps} is not supported: the tabletop env runs at {CONTROL_HZ} Hz.")
+        if self.max_instructions is not None and self.max_instructions < 1:
+            raise ValueError(f"max_instructions={self.max_instructions} must be >= 1 (or None for all).")
+        self.features["pixels"] = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "image_size": self.image_size,
+            "n_distractors": self.n_distractors,
+            "max_displacement": self.max_displacement,
+            "episode_length": self.episode_length,
+        }
+
+    def instructions(self) -> list[str]:
+        """The instruction texts `task` resolves to (ValueError for an unknown split or instruction)."""
+        texts = [ins.text for ins in resolve_task(self.task or "", self.split_version)]
+        return texts[: self.max_instructions] if self.max_instructions else texts
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        """{instruction: {0: VectorEnv of n_envs envs}}, built from callables (no gym.make ids)."""
+        if not isinstance(n_envs, int) or n_envs < 1:
+            raise ValueError(f"n_envs must be a positive int, got {n_envs!r}.")
+        out: dict[str, dict[int, gym.vector.VectorEnv]] = {}
+        spaces = None
+        for text in self.instructions():
+            fns = [partial(make_tabletop_env, text, **self.gym_kwargs) for _ in range(n_envs)]
+            if use_async_envs and n_envs > 1:
+                # Workers start on first use, one task at a time (LeRobot's own lazy wrapper).
+                vec = _LazyAsyncVectorEnv(fns, *(spaces or (None, None, None)))
+                spaces = spaces or (vec.observation_space, vec.action_space, vec.metadata)
+            else:
+                vec = gym.vector.SyncVectorEnv(
+                    [freeze_after_episode_end(fn) for fn in fns], autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP
+                )
+            out[text] = {0: vec}
+        return out
