@@ -30,7 +30,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .errors import ConversionError
-from .mapping import MAPPINGS, get_mapping
+from .mapping import MAPPINGS, RLDSMapping, get_mapping
 from .parts import PartPlan, PartResult, PartSettings, convert_part, part_root, read_part_result, write_json_atomic
 from .tfds_metadata import TfdsDataset, load_tfds_dataset
 
@@ -47,7 +47,7 @@ class ConversionOptions:
     input: Path
     output: Path
     repo_id: str
-    mapping: str = "rt1"
+    mapping: str | RLDSMapping = "rt1"  # a registered name, or a mapping object
     max_episodes: int | None = None
     workers: int = 1
     resume: bool = False
@@ -109,7 +109,7 @@ def prepare(options: ConversionOptions) -> tuple[list[PartPlan], PartSettings]:
     from .episode import EpisodeDecoder
 
     # The input and mapping are checked before OUTPUT is touched, so a typo in --input deletes nothing.
-    mapping = get_mapping(options.mapping)
+    mapping = options.mapping if isinstance(options.mapping, RLDSMapping) else get_mapping(options.mapping)
     dataset = load_tfds_dataset(options.input)
     EpisodeDecoder(mapping, dataset, options.image_size)
     plans = plan_parts(dataset, mapping.split, options.max_episodes)
@@ -119,7 +119,7 @@ def prepare(options: ConversionOptions) -> tuple[list[PartPlan], PartSettings]:
     work = options.output / WORK_DIR
     settings = PartSettings(
         input_dir=str(options.input.resolve()),
-        mapping=options.mapping,
+        mapping=mapping,
         repo_id=options.repo_id,
         work_dir=str(work),
         image_size=tuple(options.image_size) if options.image_size else None,
@@ -161,12 +161,13 @@ def _check_or_write_plan(plan_path: Path, plans: Sequence[PartPlan], settings: P
     # Everything that decides the content of the parts: a resume with other values would mix two datasets.
     plan_record = {
         "input_dir": settings.input_dir,
-        "mapping": settings.mapping,
+        "mapping": asdict(settings.mapping),
         "repo_id": settings.repo_id,
         "image_size": list(settings.image_size) if settings.image_size else None,
         "use_videos": settings.use_videos,
         "parts": [asdict(p) for p in plans],
     }
+    plan_record = json.loads(json.dumps(plan_record))  # tuples -> lists, as they will read back
     if not plan_path.is_file():
         plan_path.parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(plan_path, plan_record)
@@ -284,7 +285,7 @@ def merge_parts(
         )
         tasks = LeRobotDatasetMetadata(settings.repo_id, root=merged).tasks.index
         write_components_file(merged, tasks)
-        provenance = {"source": settings.input_dir, "mapping": asdict(get_mapping(settings.mapping)), **asdict(report)}
+        provenance = {"source": settings.input_dir, "mapping": asdict(settings.mapping), **asdict(report)}
         write_json_atomic(merged / REPORT_FILE, provenance)
         write_json_atomic(merged_marker, {"episodes": report.episodes})
     _publish(merged, output)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict
 from pathlib import Path
 
 try:
@@ -40,18 +39,16 @@ class ConvertShards(PipelineStep):
 
     def __init__(self, plans: Sequence[PartPlan], settings: PartSettings):
         super().__init__()
-        # Plain dicts: the executor pickles the step for every task (and for Slurm, to disk).
-        self.plans = [asdict(p) for p in plans]
-        self.settings = asdict(settings)
+        self.plans, self.settings = list(plans), settings  # dataclasses: pickled to every task (to disk for Slurm)
 
     def run(self, data=None, rank: int = 0, world_size: int = 1):
         import datasets
 
         datasets.disable_progress_bars()
-        settings = PartSettings(**self.settings)
+        settings = self.settings
         if not Path(settings.work_dir).is_dir():  # resumed after the merge already published everything
             return data
-        for plan in (PartPlan(**p) for p in self.plans[rank::world_size]):
+        for plan in self.plans[rank::world_size]:
             result = read_part_result(settings.work_dir, plan.index) or convert_part(plan, settings)
             self.stat_update("episodes", value=result.episodes)
             self.stat_update("episodes_skipped", value=result.episodes_skipped)
@@ -66,15 +63,12 @@ class MergeParts(PipelineStep):
 
     def __init__(self, plans: Sequence[PartPlan], settings: PartSettings, output: Path):
         super().__init__()
-        self.plans = [asdict(p) for p in plans]
-        self.settings = asdict(settings)
-        self.output = str(output)
+        self.plans, self.settings, self.output = list(plans), settings, str(output)
 
     def run(self, data=None, rank: int = 0, world_size: int = 1):
         if rank != 0 or is_finished_dataset(Path(self.output)):
             return data
-        settings = PartSettings(**self.settings)
-        plans = [PartPlan(**p) for p in self.plans]
+        settings, plans = self.settings, self.plans
         results = [read_part_result(settings.work_dir, p.index) for p in plans]
         missing = [p.shard for p, r in zip(plans, results, strict=True) if r is None]
         if missing:

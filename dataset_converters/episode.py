@@ -19,7 +19,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from .errors import BadRecordError, ConversionError
 from .example_proto import DecodeError, feature_kind, feature_values, parse_example
-from .mapping import RLDSMapping, absolute_gripper_target
+from .mapping import RLDSMapping, StepPart, absolute_gripper_target
 from .tfds_metadata import FeatureSpec, TfdsDataset
 
 CAMERA_KEY = f"{OBS_IMAGES}.image"
@@ -59,18 +59,14 @@ class EpisodeDecoder:
                 f"features.json: {mapping.image_key} has shape {self.image_spec.shape}; expected (H, W, 3)."
             )
         self._check_spec(dataset.feature(mapping.instruction_key), kind="text", dtype="string")
-        parts = [
-            *mapping.state_parts,
-            *mapping.action_parts,
-            *([mapping.gripper_action] if mapping.gripper_action else []),
-        ]
-        self.part_sizes: dict[str, int] = {}
-        for part in parts:
+        self.part_sizes: dict[str, int] = {}  # key -> values per step, from features.json
+        for part in mapping.float_parts:
             spec = self._check_spec(dataset.feature(part.key), kind="tensor", dtype="float32")
-            if spec.size != len(part.names):
+            used = part.start + len(part.names)
+            if spec.size is None or (spec.size != used if part.offset is None else spec.size < used):
                 raise ConversionError(
                     f"features.json: {part.key} has per-step shape {spec.shape} ({spec.size} values), but mapping "
-                    f"{mapping.name!r} names {len(part.names)} dimensions {part.names}."
+                    f"{mapping.name!r} names {len(part.names)} dimensions {part.names} (offset {part.offset})."
                 )
             self.part_sizes[part.key] = spec.size
         source_hw = self.image_spec.shape[:2]
@@ -125,20 +121,17 @@ class EpisodeDecoder:
         if num_steps == 0:
             raise bad(mapping.image_key, "episode has no steps")
 
-        def part_values(key: str) -> np.ndarray:  # (T, size)
-            values = self._values(example, key, "float_list", bad)
-            size = self.part_sizes[key]
+        def part_values(part: StepPart) -> np.ndarray:  # (T, len(part.names))
+            values = self._values(example, part.key, "float_list", bad)
+            size = self.part_sizes[part.key]
             if len(values) != num_steps * size:
-                raise bad(
-                    key,
-                    f"{len(values)} values; expected shape ({num_steps}, {size}) for {num_steps} steps",
-                )
-            return values.reshape(num_steps, size)
+                raise bad(part.key, f"{len(values)} values; expected shape ({num_steps}, {size}) for {num_steps} steps")
+            return values.reshape(num_steps, size)[:, part.start : part.start + len(part.names)]
 
-        state = np.concatenate([part_values(p.key) for p in mapping.state_parts], axis=1)
-        action_parts = [part_values(p.key) for p in mapping.action_parts]
+        state = np.concatenate([part_values(p) for p in mapping.state_parts], axis=1)
+        action_parts = [part_values(p) for p in mapping.action_parts]
         if mapping.gripper_action is not None:
-            gripper = part_values(mapping.gripper_action.key)[:, 0]
+            gripper = part_values(mapping.gripper_action)[:, 0]
             action_parts.append(absolute_gripper_target(gripper, mapping.gripper_convention)[:, None])
         action = np.concatenate(action_parts, axis=1)
 

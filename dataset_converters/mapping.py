@@ -33,14 +33,22 @@ _RELATIVE_THRESHOLD = 0.1
 
 @dataclass(frozen=True)
 class StepPart:
-    """One slice of the state or action vector: a per-step float feature and the names of its dimensions.
+    """A per-step float feature (or a slice of it) that makes part of the state or action vector.
 
-    `key` is the flattened TFDS key (``steps/observation/base_pose_tool_reached``); its per-step shape, read
-    from features.json, must have ``len(names)`` elements.
+    `key` is the flattened TFDS key (``steps/observation/base_pose_tool_reached``) and `names` name the
+    dimensions taken. With `offset` None the whole feature is used and must have exactly ``len(names)``
+    elements per step (a mismatch with features.json is an error, not a silent truncation); with an int it
+    is the slice ``offset : offset + len(names)``, for packed vectors such as a ``steps/action`` holding
+    [6 arm deltas, gripper] in one tensor.
     """
 
     key: str
     names: tuple[str, ...]
+    offset: int | None = None
+
+    @property
+    def start(self) -> int:
+        return self.offset or 0
 
 
 @dataclass(frozen=True)
@@ -73,6 +81,8 @@ class RLDSMapping:
                 f"Mapping {self.name!r}: gripper_convention must be one of {GRIPPER_CONVENTIONS}, "
                 f"got {self.gripper_convention=}."
             )
+        if not self.state_parts or not (self.action_parts or self.gripper_action):
+            raise ValueError(f"Mapping {self.name!r}: needs at least one state part and one action part.")
         if self.gripper_action is not None and len(self.gripper_action.names) != 1:
             raise ValueError(f"Mapping {self.name!r}: the gripper action is one value, got {self.gripper_action=}.")
 
@@ -86,10 +96,9 @@ class RLDSMapping:
         return [n for part in self.action_parts for n in part.names] + tail
 
     @property
-    def step_keys(self) -> list[str]:
-        """Every TFDS key the conversion reads."""
-        parts = [*self.state_parts, *self.action_parts, *([self.gripper_action] if self.gripper_action else [])]
-        return [self.image_key, self.instruction_key, *(p.key for p in parts)]
+    def float_parts(self) -> list[StepPart]:
+        """Every float feature the conversion reads: state parts, action parts, the gripper action."""
+        return [*self.state_parts, *self.action_parts, *([self.gripper_action] if self.gripper_action else [])]
 
 
 def absolute_gripper_target(values: np.ndarray, convention: str) -> np.ndarray:

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .errors import BadRecordError
+from .mapping import RLDSMapping
 from .tfrecord import read_records
 
 
@@ -34,7 +35,7 @@ class PartSettings:
     """What every part of one conversion shares (picklable: it travels to worker processes)."""
 
     input_dir: str
-    mapping: str
+    mapping: RLDSMapping  # the object, not its name: a mapping registered at run time reaches the workers too
     repo_id: str
     work_dir: str
     image_size: tuple[int, int] | None
@@ -84,18 +85,17 @@ def convert_part(plan: PartPlan, settings: PartSettings, on_episode: Callable[[i
     `on_episode(n)` is called after each episode read (converted or skipped), for progress bars.
     Raises `BadRecordError` on the first bad record unless `settings.skip_bad_episodes`.
     """
-    # Imported here, not at module top: worker processes pay for LeRobot only once they have work.
+    # Imported here, not at module top: `--help` and input errors should not wait for torch and LeRobot.
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from .episode import EpisodeDecoder
-    from .mapping import get_mapping
     from .tfds_metadata import load_tfds_dataset
 
     on_episode = on_episode or (lambda n: None)
     root = part_root(settings.work_dir, plan.index)
     if root.exists():  # left by an interrupted attempt: LeRobotDataset.create needs a fresh folder
         shutil.rmtree(root)
-    mapping = get_mapping(settings.mapping)
+    mapping = settings.mapping
     decoder = EpisodeDecoder(mapping, load_tfds_dataset(settings.input_dir), settings.image_size)
     dataset = LeRobotDataset.create(
         repo_id=f"{settings.repo_id}_part{plan.index:05d}",

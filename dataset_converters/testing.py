@@ -17,54 +17,71 @@ from .example_proto import make_example
 from .tfds_metadata import load_tfds_dataset
 from .tfrecord import iter_records, write_tfrecord
 
-_TENSOR = "tensorflow_datasets.core.features.tensor_feature.Tensor"
+_TFDS = "tensorflow_datasets.core.features."
 
 
-def _tensor(dtype: str, *shape: int) -> dict:
+def tensor_spec(dtype: str, *shape: int) -> dict:
+    """A features.json Tensor node (per-step shape `shape`; none for a scalar)."""
+    shape_json = {"dimensions": [str(d) for d in shape]}
     return {
-        "pythonClassName": _TENSOR,
-        "tensor": {"dtype": dtype, "encoding": "none", "shape": {"dimensions": [str(d) for d in shape]}},
+        "pythonClassName": _TFDS + "tensor_feature.Tensor",
+        "tensor": {"dtype": dtype, "encoding": "none", "shape": shape_json},
     }
 
 
-def _features_dict(features: dict) -> dict:
+def image_spec(shape: tuple[int, int, int], encoding: str = "jpeg") -> dict:
+    shape_json = {"dimensions": [str(d) for d in shape]}
     return {
-        "pythonClassName": "tensorflow_datasets.core.features.features_dict.FeaturesDict",
-        "featuresDict": {"features": features},
+        "pythonClassName": _TFDS + "image_feature.Image",
+        "image": {"dtype": "uint8", "encodingFormat": encoding, "shape": shape_json},
     }
+
+
+def text_spec() -> dict:
+    return {"pythonClassName": _TFDS + "text_feature.Text", "text": {}}
+
+
+def features_json(leaves: Mapping[str, dict]) -> dict:
+    """The features.json tree of flattened keys -> leaf specs; the top-level ``steps`` becomes an RLDS
+    Dataset (one value per step), everything else nests as FeaturesDicts.
+
+    >>> features_json({"steps/observation/image": image_spec((256, 320, 3)), "steps/action": tensor_spec("float32", 7)})
+    """
+    tree: dict = {}
+    for key, leaf in leaves.items():
+        *parents, name = key.split("/")
+        node = tree
+        for parent in parents:
+            node = node.setdefault(parent, {})
+        node[name] = leaf
+
+    def build(node: dict, top: bool = False) -> dict:
+        children = {k: (build(v) if "pythonClassName" not in v else v) for k, v in node.items()}
+        if top and "steps" in children:
+            step = children["steps"]
+            children["steps"] = {
+                "pythonClassName": _TFDS + "dataset_feature.Dataset",
+                "sequence": {"feature": step, "length": "-1"},
+            }
+        return {"pythonClassName": _TFDS + "features_dict.FeaturesDict", "featuresDict": {"features": children}}
+
+    return build(tree, top=True)
 
 
 def rt1_features_json(image_shape: tuple[int, int, int] = (256, 320, 3)) -> dict:
     """A features.json holding the RT-1 step features the `rt1` mapping reads (a subset of the real spec)."""
-    observation = {
-        "image": {
-            "pythonClassName": "tensorflow_datasets.core.features.image_feature.Image",
-            "image": {
-                "dtype": "uint8",
-                "encodingFormat": "jpeg",
-                "shape": {"dimensions": [str(d) for d in image_shape]},
-            },
-        },
-        "natural_language_instruction": {
-            "pythonClassName": "tensorflow_datasets.core.features.text_feature.Text",
-            "text": {},
-        },
-        "base_pose_tool_reached": _tensor("float32", 7),
-        "gripper_closed": _tensor("float32", 1),
-    }
-    action = {
-        "world_vector": _tensor("float32", 3),
-        "rotation_delta": _tensor("float32", 3),
-        "gripper_closedness_action": _tensor("float32", 1),
-    }
-    step = _features_dict(
-        {"observation": _features_dict(observation), "action": _features_dict(action), "is_first": _tensor("bool")}
+    return features_json(
+        {
+            "steps/observation/image": image_spec(image_shape),
+            "steps/observation/natural_language_instruction": text_spec(),
+            "steps/observation/base_pose_tool_reached": tensor_spec("float32", 7),
+            "steps/observation/gripper_closed": tensor_spec("float32", 1),
+            "steps/action/world_vector": tensor_spec("float32", 3),
+            "steps/action/rotation_delta": tensor_spec("float32", 3),
+            "steps/action/gripper_closedness_action": tensor_spec("float32", 1),
+            "steps/is_first": tensor_spec("bool"),
+        }
     )
-    steps = {
-        "pythonClassName": "tensorflow_datasets.core.features.dataset_feature.Dataset",
-        "sequence": {"feature": step, "length": "-1"},
-    }
-    return _features_dict({"steps": steps})
 
 
 def make_rt1_episode(

@@ -132,3 +132,14 @@ def test_features_json_shape_must_match_the_mapping(rt1_sample, tmp_path):
     (copy / "features.json").write_text(json.dumps(features))
     with pytest.raises(ConversionError, match=r"steps/action/world_vector has per-step shape \(4,\).*names 3"):
         EpisodeDecoder(RT1, load_tfds_dataset(copy))
+
+
+def test_generated_features_json_matches_the_tensorflow_one(rt1_sample):
+    # The fixture writer's spec, flattened, equals what tensorflow_datasets wrote for the same keys.
+    from lerobot_robodreamer_converters.testing import rt1_features_json
+    from lerobot_robodreamer_converters.tfds_metadata import _flatten
+
+    generated: dict = {}
+    _flatten(rt1_features_json(), prefix="", per_step=False, out=generated)
+    written = load_tfds_dataset(rt1_sample).features
+    assert len(generated) == 8 and all(written[key] == spec for key, spec in generated.items())
