@@ -12,9 +12,14 @@ instruction of one episode (used by the demonstration writer).
 
 from __future__ import annotations
 
-import gymnasium as gym
-import mujoco
-import numpy as np
+import os
+
+# Headless rendering by default (EGL works on a CPU through Mesa); an explicit MUJOCO_GL wins.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from .layout import expert_target, plan_push, sample_layout
 from .split import resolve_task

@@ -22,7 +22,7 @@ CARRY_Z = 0.19  # travel height with a block: its bottom ~11 cm above a stacked 
 LIFT_DONE_Z = 0.14  # start travelling once the carried block's bottom is this high (TCP z)
 PUSH_Z = 0.05  # TCP height while pushing: the palm passes over the block tops
 PUSH_CONTACT = 0.06  # TCP-to-block-centre distance along the push direction at contact (slightly long)
-PUSH_STEP = 0.02  # block advance per step while pushing (m); smaller near the goal
+PUSH_STEP = 0.035  # block advance per step while pushing (m); smaller near the goal
 PUSH_DONE_TOL = 0.008  # stop pushing when X is this close to its destination
 PUSH_LOST = 0.035  # lateral TCP offset from the push line at which the expert re-approaches
 RELEASE_GAP = 0.006  # height of the carried block's bottom above the destination surface at release
@@ -90,11 +90,13 @@ class ScriptedExpert:
             wp = np.r_[x[:2], HOVER_Z]
             if self._reached(wp):
                 self.phase = "descend"
+                return self.act()  # start the next phase in this step instead of a zero move
             return self._over(wp, close=False)
         if self.phase == "descend":
             wp = np.r_[x[:2], x[2]]
             if self._reached(wp):
                 self.phase, self.wait = "close", 0
+                return self.act()
             return self._move(wp, close=False)
         if self.phase == "close":
             self.wait += 1
@@ -113,11 +115,13 @@ class ScriptedExpert:
             wp = np.r_[self.carry_to + offset[:2], CARRY_Z]
             if self._reached(wp):
                 self.phase = "lower"
+                return self.act()
             return self._move(wp, close=True)
         if self.phase == "lower":
             wp = np.r_[self.carry_to + offset[:2], self._surface_z() + BLOCK_HALF + RELEASE_GAP + offset[2]]
             if self._reached(wp):
                 self.phase, self.wait = "release", 0
+                return self.act()
             return self._move(wp, close=True)
         if self.phase == "release":
             self.wait += 1
@@ -152,6 +156,7 @@ class ScriptedExpert:
             wp = np.r_[behind, HOVER_Z if self.phase == "approach" else PUSH_Z]
             if self._reached(wp):
                 self.phase = "descend" if self.phase == "approach" else "push"
+                return self.act()
             return self._over(wp, close=True)
         # push: keep the paddle centred behind X on the leg's axis, advance X by at most PUSH_STEP
         rel = env.tcp[:2] - x[:2]

@@ -66,6 +66,7 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
         if self.max_instructions is not None and self.max_instructions < 1:
             raise ValueError(f"max_instructions={self.max_instructions} must be >= 1 (or None for all).")
         self.features["pixels"] = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+        self.instructions()  # fail at config time (CLI parsing) on an unknown split or instruction
 
     @property
     def gym_kwargs(self) -> dict:

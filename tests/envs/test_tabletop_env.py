@@ -1,0 +1,141 @@
+"""The gymnasium env: determinism, spaces, units, errors, goal rendering, registration, import-lightness."""
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from lerobot_robodreamer.envs import GYM_ID
+from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+from lerobot_robodreamer.envs.split import load_split
+from lerobot_robodreamer.envs.world import BLOCK_HALF
+
+TEXT = "move red block near blue block"
+
+
+def rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    out = [(obs["pixels"].copy(), obs["agent_pos"].copy())]
+    for a in actions:
+        obs, *_ = env.step(a)
+        out.append((obs["pixels"].copy(), obs["agent_pos"].copy()))
+    return out, {k: v.copy() for k, v in env.scene_state().positions.items()}
+
+
+def test_same_seed_same_pixels_and_states():
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(6, 4)).astype(np.float32)
+    a, b = RoboDreamerTabletopEnv(task=TEXT), RoboDreamerTabletopEnv(task=TEXT)
+    (frames_a, pos_a), (frames_b, pos_b) = rollout(a, 7, actions), rollout(b, 7, actions)
+    for (pa, sa), (pb, sb) in zip(frames_a, frames_b, strict=True):
+        np.testing.assert_array_equal(pa, pb)
+        np.testing.assert_array_equal(sa, sb)
+    for k in pos_a:
+        np.testing.assert_array_equal(pos_a[k], pos_b[k])
+    # the same env reset again with the seed reproduces it too; another seed gives another layout
+    again, _ = rollout(a, 7, actions[:1])
+    np.testing.assert_array_equal(again[0][0], frames_a[0][0])
+    other, _ = rollout(a, 8, [])
+    assert not np.array_equal(other[0][0], frames_a[0][0])
+
+
+def test_spaces_units_and_metadata():
+    env = RoboDreamerTabletopEnv(task=TEXT, image_size=32)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert obs["pixels"].shape == (32, 32, 3) and obs["pixels"].dtype == np.uint8
+    assert obs["agent_pos"].dtype == np.float32 and obs["agent_pos"][3] == 0.0  # starts open
+    assert info == {"is_success": False}
+    assert env.metadata["render_fps"] == 10 and env._max_episode_steps == 80
+    assert env.task_description == env.task == TEXT
+    start = obs["agent_pos"][:3].copy()
+    obs, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0, -0.5, 1.0], np.float32))
+    np.testing.assert_allclose(obs["agent_pos"][:3] - start, [0.04, 0.0, -0.02], atol=1e-5)  # 0.04 m/step
+    assert obs["agent_pos"][3] > 0.5  # closed command -> fingers closing
+    assert set(info) == {"is_success"} and reward == 0.0 and not terminated and not truncated
+    assert env.render().shape == (32, 32, 3)
+
+
+def test_truncation_at_episode_length():
+    env = RoboDreamerTabletopEnv(task=TEXT, episode_length=3)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(4, np.float32))[3] for _ in range(3)]
+    assert flags == [False, False, True]
+
+
+def test_split_task_draws_the_instruction_from_the_seed():
+    env = RoboDreamerTabletopEnv(task="test_unseen")
+    seen = set()
+    for seed in range(6):
+        env.reset(seed=seed)
+        seen.add(env.task_description)
+        first = env.task_description
+        env.reset(seed=seed)
+        assert env.task_description == first
+    assert seen <= set(load_split()["test_unseen"]) and len(seen) > 1
+    env.reset(seed=0, options={"instruction": "pick red block"})
+    assert env.task_description == "pick red block"
+
+
+@pytest.mark.parametrize("action", [np.zeros(3), np.zeros((1, 4)), np.zeros(5)])
+def test_wrong_action_shape(action):
+    env = RoboDreamerTabletopEnv(task=TEXT)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(4,\)"):
+        env.step(action)
+
+
+def test_non_finite_action():
+    env = RoboDreamerTabletopEnv(task=TEXT)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0, 0, 0]))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"task": "fly red block home"}, "Unknown tabletop instruction"),
+    ({"task": "validation"}, "Unknown split name 'validation'"),
+    ({"task": TEXT, "n_distractors": 5}, "n_distractors=5"),
+    ({"task": TEXT, "image_size": 4}, "image_size=4"),
+    ({"task": TEXT, "render_mode": "human"}, "render_mode='human'"),
+])
+def test_bad_construction(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        RoboDreamerTabletopEnv(**kwargs)
+
+
+def test_distractors_add_blocks():
+    env = RoboDreamerTabletopEnv(task=TEXT, n_distractors=4)
+    env.reset(seed=1)
+    positions = env.scene_state().positions
+    assert len(positions) == 8 and "purple" in positions
+    assert all(abs(p[2] - BLOCK_HALF) < 0.005 for p in positions.values())
+
+
+def test_goal_image_is_the_experts_last_frame():
+    env = RoboDreamerTabletopEnv(task=TEXT)
+    obs, info = env.reset(seed=3, options={"goal_image": True})
+    goal = info["goal_image"]
+    assert goal.shape == obs["pixels"].shape and not np.array_equal(goal, obs["pixels"])
+    np.testing.assert_array_equal(env.render_goal(), goal)  # deterministic
+    np.testing.assert_array_equal(env.render(), obs["pixels"])  # the env itself was not advanced
+
+
+def test_gym_make():
+    env = gym.make(GYM_ID, task=TEXT, image_size=32)
+    obs, info = env.reset(seed=0)
+    assert obs["pixels"].shape == (32, 32, 3) and "is_success" in info
+    env.step(env.action_space.sample())
+    env.close()
+
+
+def test_config_module_is_import_light():
+    code = (
+        "import sys, lerobot_robodreamer.envs.lerobot_config as c;"
+        "assert 'mujoco' not in sys.modules, 'mujoco imported';"
+        "assert 'lerobot_robodreamer.envs.env' not in sys.modules;"
+        "from lerobot.envs.configs import EnvConfig;"
+        "assert EnvConfig.get_choice_class('robodreamer_tabletop') is c.RoboDreamerTabletopEnvConfig"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
