@@ -19,8 +19,8 @@ from torch import Tensor
 
 from lerobot_robodreamer.guidance import compose_predictions
 
-# denoise(noisy (M,C,T,H,W), t (M,), first_frame (M,C,H,W), tokens (M,L,D), mask (M,L)) -> prediction (M,C,T,H,W)
-Denoiser = Callable[[Tensor, Tensor, Tensor, Tensor, Tensor], Tensor]
+# denoise(noisy (M,C,T,H,W), t (M,), first_frame (M,C,H,W), tokens (M,L,D), mask (M,L), *context) -> prediction (M,C,T,H,W)
+Denoiser = Callable[..., Tensor]
 
 
 def make_scheduler(num_train_timesteps: int, prediction_type: str = "v_prediction", clip_sample: bool = True) -> DDIMScheduler:
@@ -70,9 +70,11 @@ def min_snr_weight(scheduler: DDIMScheduler, timesteps: Tensor, gamma: float) ->
 class VideoSampler:
     """DDIM sampling of a plan with compositional guidance, separate from the network.
 
-    ``denoise(x (M, C, T, H, W), t (M,), first_frame (M, C, H, W), tokens (M, L, D), mask (M, L))`` is the
-    network (a `VideoUNet`). Conditions come as ``(B, N + 1, L, D)`` laid out [null, l_1, ..., l_N] per
-    sample; the loop reads like Algorithm 2 of the paper.
+    ``denoise(x (M, C, T, H, W), t (M,), first_frame (M, C, H, W), tokens (M, L, D), mask (M, L), *context)`` is
+    the network (a `VideoUNet`). Conditions come as ``(B, S, L, D)`` laid out per sample as
+    [null, l_1, ..., l_N, m_1, ..., m_K] (language components, then goal-image / goal-sketch components, eq. 6);
+    the loop reads like Algorithm 2 of the paper. ``context`` holds further per-sample inputs ``(B, ...)``
+    (a super-resolution stage's low-resolution plan and its noise level), repeated for every slot.
     """
 
     def __init__(self, scheduler: DDIMScheduler, num_inference_steps: int, guidance_scale: float, eta: float = 0.0):
@@ -80,6 +82,26 @@ class VideoSampler:
         self.num_inference_steps = num_inference_steps
         self.guidance_scale = guidance_scale
         self.eta = eta
+
+    def guided_prediction(self, denoise: Denoiser, x: Tensor, t: Tensor, first_frame: Tensor, cond_tokens: Tensor,
+                          cond_token_mask: Tensor, component_mask: Tensor, context: tuple[Tensor, ...] = (),
+                          batched: bool = True, component_weights: Tensor | None = None) -> Tensor:
+        """One step's guided prediction: the S predictions of x at t, composed by `compose_predictions`.
+
+        x: ``(B, C, T, H, W)``; t: a scalar step; other shapes as in `sample`. Returns ``(B, C, T, H, W)``.
+        """
+        b, slots = cond_tokens.shape[:2]
+        if batched:  # ONE forward pass over all B * S (sample, condition) pairs
+            rep = lambda v: v[:, None].expand(b, slots, *v.shape[1:]).reshape(b * slots, *v.shape[1:])  # noqa: E731
+            pred = denoise(rep(x), t.expand(b * slots), rep(first_frame), cond_tokens.reshape(b * slots, *cond_tokens.shape[2:]),
+                           cond_token_mask.reshape(b * slots, -1), *(rep(c) for c in context))
+            pred = pred.view(b, slots, *x.shape[1:])
+        else:
+            t_b = t.expand(b)
+            pred = torch.stack(
+                [denoise(x, t_b, first_frame, cond_tokens[:, k], cond_token_mask[:, k], *context) for k in range(slots)], dim=1
+            )
+        return compose_predictions(pred[:, 0], pred[:, 1:], self.guidance_scale, component_mask, component_weights)
 
     @torch.no_grad()
     def sample(
@@ -93,34 +115,26 @@ class VideoSampler:
         generator: torch.Generator | None = None,
         noise: Tensor | None = None,
         batched: bool = True,
+        context: tuple[Tensor, ...] = (),
+        component_weights: Tensor | None = None,
     ) -> Tensor:
         """Return the sampled x0 of ``shape = (B, C, T, H, W)``.
 
         Args:
             first_frame: ``(B, C, H, W)`` the current camera frame.
-            cond_tokens, cond_token_mask: ``(B, N + 1, L, D)`` and ``(B, N + 1, L)``; slot 0 is the null condition.
-            component_mask: ``(B, N)`` True for real components; padded slots are computed but get no weight.
+            cond_tokens, cond_token_mask: ``(B, S, L, D)`` and ``(B, S, L)``; slot 0 is the null condition.
+            component_mask: ``(B, S - 1)`` True for real components; padded slots are computed but get no weight.
             generator / noise: pin the randomness (initial noise, and DDIM noise when eta > 0).
-            batched: evaluate the N + 1 predictions of a step in ONE forward pass (default), or one pass
+            batched: evaluate the S predictions of a step in ONE forward pass (default), or one pass
                 per condition (the reference code's loop; kept to measure and to test the equivalence).
+            context: further per-sample network inputs ``(B, ...)``, passed after the mask.
+            component_weights: ``(B, S - 1)``; default 1 / (N + K) over the real components (eq. 6).
         """
-        b, slots = cond_tokens.shape[:2]
         device = cond_tokens.device
         x = noise.to(device) if noise is not None else torch.randn(shape, generator=generator, device=device)
-        flat_first = first_frame[:, None].expand(b, slots, *first_frame.shape[1:]).reshape(b * slots, *first_frame.shape[1:])
-        flat_tokens = cond_tokens.reshape(b * slots, *cond_tokens.shape[2:])
-        flat_mask = cond_token_mask.reshape(b * slots, -1)
         self.scheduler.set_timesteps(self.num_inference_steps, device=device)
         for t in self.scheduler.timesteps:
-            if batched:
-                x_flat = x[:, None].expand(b, slots, *shape[1:]).reshape(b * slots, *shape[1:])
-                pred = denoise(x_flat, t.expand(b * slots), flat_first, flat_tokens, flat_mask)
-                pred = pred.view(b, slots, *shape[1:])
-            else:
-                t_b = t.expand(b)
-                pred = torch.stack(
-                    [denoise(x, t_b, first_frame, cond_tokens[:, k], cond_token_mask[:, k]) for k in range(slots)], dim=1
-                )
-            guided = compose_predictions(pred[:, 0], pred[:, 1:], self.guidance_scale, component_mask)
+            guided = self.guided_prediction(denoise, x, t, first_frame, cond_tokens, cond_token_mask, component_mask,
+                                            context, batched, component_weights)
             x = self.scheduler.step(guided, t, x, eta=self.eta, generator=generator).prev_sample
         return x

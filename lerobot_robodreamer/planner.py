@@ -52,15 +52,23 @@ class RoboDreamerPlanner(nn.Module):
         return (err * valid).sum() / valid.sum().clamp(min=1.0)
 
     @torch.no_grad()
-    def plan(self, frame: Tensor, state: Tensor, instructions: list[str], components: list[list[str]],
-             num_actions: int, num_frames: int, num_inference_steps: int, guidance_scale: float,
-             generator: torch.Generator | None = None, noise: Tensor | None = None, use_ema: bool = True,
-             batched: bool = True) -> tuple[Tensor, Tensor]:
-        """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W)."""
-        video = self.world_model.sample(frame, instructions, components, num_frames, num_inference_steps,
-                                        guidance_scale, generator=generator, noise=noise, use_ema=use_ema,
-                                        batched=batched)
+    def actions_from_plan(self, frame: Tensor, video: Tensor, state: Tensor, num_actions: int) -> Tensor:
+        """frame (B, C, H, W), plan video (B, C, T, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A)."""
         pairs = math.ceil(num_actions / self.frame_stride)
         frames = torch.cat([frame[:, :, None], video], dim=2)  # (B, C, T+1, H, W)
         actions = [self.inverse_dynamics(frames[:, :, k], frames[:, :, k + 1], state) for k in range(pairs)]
-        return torch.cat(actions, dim=1)[:, :num_actions], video
+        return torch.cat(actions, dim=1)[:, :num_actions]
+
+    @torch.no_grad()
+    def plan(self, frame: Tensor, state: Tensor, instructions: list[str], components: list[list[str]],
+             num_actions: int, num_frames: int, num_inference_steps: int, guidance_scale: float,
+             generator: torch.Generator | None = None, noise: Tensor | None = None, use_ema: bool = True,
+             batched: bool = True, **condition_kwargs) -> tuple[Tensor, Tensor]:
+        """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W).
+
+        condition_kwargs: ``goals`` / ``use_language`` of `VideoWorldModel.sample` (multimodal components).
+        """
+        video = self.world_model.sample(frame, instructions, components, num_frames, num_inference_steps,
+                                        guidance_scale, generator=generator, noise=noise, use_ema=use_ema,
+                                        batched=batched, **condition_kwargs)
+        return self.actions_from_plan(frame, video, state, num_actions), video

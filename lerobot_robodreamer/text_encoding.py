@@ -67,21 +67,19 @@ class FrozenPretrainedTextEncoder(nn.Module):
 
     def __init__(self, name_or_path: str, cond_dim: int, max_tokens: int = 32):
         super().__init__()
-        from transformers import AutoConfig, AutoModel, AutoTokenizer
+        from transformers import AutoConfig, AutoTokenizer
 
         try:
             hf_config = AutoConfig.from_pretrained(name_or_path)
             self.tokenizer = AutoTokenizer.from_pretrained(name_or_path)
-            model = AutoModel.from_pretrained(name_or_path)
+            model = _load_encoder_only(name_or_path, hf_config)
         except OSError as err:
             raise OSError(
                 f"Could not load the text encoder {name_or_path!r}: expected a local directory written by "
                 "`save_pretrained` (config, tokenizer, weights) or a Hub id reachable from this machine."
             ) from err
-        # Encoder-decoder models (T5) keep only the encoder; CLIP keeps only its text tower.
-        if getattr(hf_config, "is_encoder_decoder", False):
-            model = model.get_encoder()
-        elif hasattr(model, "text_model"):
+        # A full CLIP model (or another dual encoder) keeps only its text tower.
+        if hasattr(model, "text_model"):
             model = model.text_model
         self.encoder = model.eval().requires_grad_(False)
         self.max_tokens = max_tokens
@@ -116,6 +114,21 @@ class FrozenPretrainedTextEncoder(nn.Module):
             hidden[i, : r.shape[0]] = r.to(device)
             mask[i, : r.shape[0]] = True
         return self.project(hidden), mask
+
+
+def _load_encoder_only(name_or_path: str, hf_config) -> nn.Module:
+    """The text encoder alone: `AutoModelForTextEncoding` (T5 / mT5 / UMT5 -> their encoder-only class,
+    CLIP text -> `CLIPTextModel`, BERT-like -> the base model); otherwise `AutoModel`, keeping the encoder
+    of an encoder-decoder model. A T5 checkpoint never builds its decoder (for T5-XXL: 4.7 B instead of
+    11 B parameters in memory), whether it was saved as `T5EncoderModel` or as a full `T5Model`.
+    """
+    from transformers import AutoModel, AutoModelForTextEncoding
+
+    try:
+        return AutoModelForTextEncoding.from_pretrained(name_or_path)
+    except ValueError:  # a family without a text-encoding class (full CLIP, sentence encoders, BART)
+        model = AutoModel.from_pretrained(name_or_path)
+        return model.get_encoder() if getattr(hf_config, "is_encoder_decoder", False) else model
 
 
 def make_text_encoder(kind: str, cond_dim: int, pretrained_path: str | None, vocab_size: int, max_tokens: int) -> nn.Module:

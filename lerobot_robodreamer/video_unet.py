@@ -11,6 +11,9 @@ Design (each choice is a config field of `VideoUNetConfig`):
   (attention is quadratic in pixels; at 32x32 a full-resolution attention would dominate the CPU cost).
 - Optional temporal self-attention (paper appendix: in the last encoder and first decoder blocks).
 - The pooled condition vector is added to the time embedding, which modulates every ResBlock (FiLM).
+- Super-resolution stages of the cascade (`cascade.py`) also take the upsampled low-resolution plan on
+  channels (``extra_video_channels``) and the level of the noise augmentation applied to it
+  (``noise_level_conditioning``, Imagen's conditioning augmentation), which joins the time embedding.
 
 Why not diffusers' `UNet3DConditionModel`: it puts a full transformer (self-, cross-attention and MLP)
 and a temporal transformer in every attention block and has no pooled-condition path; at the sizes
@@ -38,6 +41,8 @@ class VideoUNetConfig:
     attention_heads: int = 4
     temporal_attention: bool = False  # paper: last encoder block and first decoder block
     norm_groups: int = 8
+    extra_video_channels: int = 0  # cascade super-resolution: the upsampled low-res plan, on channels
+    noise_level_conditioning: bool = False  # cascade: embed the low-res input's augmentation level
 
     def __post_init__(self):
         if len(self.attention_levels) != len(self.channels):
@@ -174,8 +179,9 @@ class VideoUNet(nn.Module):
         embed_dim = 4 * ch[0]
         self.time_mlp = nn.Sequential(nn.Linear(ch[0], embed_dim), nn.SiLU(), nn.Linear(embed_dim, embed_dim))
         self.pooled_cond = nn.Linear(cfg.cond_dim, embed_dim)
-        # Noisy frames and the current frame, concatenated on channels (paper: 6 in, 3 out).
-        self.stem = PseudoConv3d(2 * cfg.in_channels, ch[0])
+        # Noisy frames and the current frame, concatenated on channels (paper: 6 in, 3 out); a
+        # super-resolution stage adds the upsampled low-resolution plan (9 in).
+        self.stem = PseudoConv3d(2 * cfg.in_channels + cfg.extra_video_channels, ch[0])
 
         n_levels, n_blocks = len(ch), cfg.res_blocks_per_level
         self.down = nn.ModuleList()
@@ -209,6 +215,8 @@ class VideoUNet(nn.Module):
         self.out_conv = PseudoConv3d(prev, cfg.in_channels)
         nn.init.zeros_(self.out_conv.spatial.weight)
         nn.init.zeros_(self.out_conv.spatial.bias)
+        # Created last, so that the default network's initialisation (parameter order) is unchanged.
+        self.noise_level_mlp = nn.Linear(ch[0], embed_dim) if cfg.noise_level_conditioning else None
 
     def _run_level(self, level: Level, x: Tensor, emb: Tensor, tokens: Tensor, mask: Tensor, skips: list | None,
                    collect: list | None) -> Tensor:
@@ -224,7 +232,10 @@ class VideoUNet(nn.Module):
             x = level.temporal(x)
         return x
 
-    def forward(self, noisy: Tensor, timesteps: Tensor, first_frame: Tensor, tokens: Tensor, mask: Tensor) -> Tensor:
+    def forward(self, noisy: Tensor, timesteps: Tensor, first_frame: Tensor, tokens: Tensor, mask: Tensor,
+                extra_video: Tensor | None = None, noise_level: Tensor | None = None) -> Tensor:
+        """noisy (B, C, T, H, W), timesteps (B,), first_frame (B, C, H, W), tokens (B, L, D), mask (B, L);
+        extra_video (B, extra_video_channels, T, H, W) and noise_level (B,) for a super-resolution stage."""
         b, _, t, h, w = noisy.shape
         levels = len(self.cfg.channels)
         if h % 2 ** (levels - 1) or w % 2 ** (levels - 1):
@@ -233,8 +244,20 @@ class VideoUNet(nn.Module):
         mask_f = mask.to(tokens.dtype)[..., None]
         pooled = (tokens * mask_f).sum(1) / mask_f.sum(1).clamp(min=1.0)  # (B, D)
         emb = self.time_mlp(sinusoidal_embedding(timesteps, self.cfg.channels[0])) + self.pooled_cond(pooled)
-        # 2. pre-process: the current frame joins every noisy frame on channels
-        x = torch.cat([noisy, first_frame[:, :, None].expand(-1, -1, t, -1, -1)], dim=1)  # (B, 2C, T, H, W)
+        if self.noise_level_mlp is not None:
+            if noise_level is None:
+                raise ValueError("This U-Net conditions on a noise level (noise_level_conditioning): pass noise_level (B,).")
+            emb = emb + self.noise_level_mlp(sinusoidal_embedding(noise_level, self.cfg.channels[0]))
+        # 2. pre-process: the current frame (and a low-res plan) join every noisy frame on channels
+        inputs = [noisy, first_frame[:, :, None].expand(-1, -1, t, -1, -1)]
+        if self.cfg.extra_video_channels:
+            if extra_video is None or extra_video.shape[1] != self.cfg.extra_video_channels:
+                raise ValueError(
+                    f"This U-Net takes a ({self.cfg.extra_video_channels}-channel) low-resolution plan as extra_video; got "
+                    f"{None if extra_video is None else tuple(extra_video.shape)}."
+                )
+            inputs.append(extra_video)
+        x = torch.cat(inputs, dim=1)  # (B, 2C [+ C_extra], T, H, W)
         x = self.stem(x)
         # 3. down
         skips = [x]

@@ -1,19 +1,22 @@
-"""The compositional video world model: text conditions + video U-Net + diffusion, for training and sampling.
+"""The compositional video world model: conditions + video U-Net + diffusion, for training and sampling.
 
 `VideoWorldModel` owns the maths of RoboDreamer's video part:
 
-- `loss`: the hybrid objective (eq. 4): per sample, a random non-empty subset S' of its parsed components
-  (or, with `whole_instruction_prob`, the whole sentence; or, with `condition_dropout_prob`, the learned
-  null condition), the network run once per chosen condition (all of them in one flat batch),
-  predictions averaged per sample, then the min-SNR-weighted regression loss.
-- `sample`: DDIM with compositional classifier-free guidance (eq. 1, Algorithm 2) from the EMA weights,
-  the N+1 predictions of a step in one forward pass.
+- `loss`: the hybrid objective (eq. 4), extended to multimodal components (eq. 7): per sample, a random
+  non-empty subset S' of its parsed language components (or, with `whole_instruction_prob`, the whole
+  sentence; or, with `condition_dropout_prob`, the learned null condition) and of its goal-image /
+  goal-sketch components; the network run once per chosen condition (all of them in one flat batch),
+  predictions averaged per sample (per group, eq. 7), then the min-SNR-weighted regression loss.
+- `sample`: DDIM with compositional classifier-free guidance (eq. 1 / eq. 6, Algorithm 2) from the EMA
+  weights; slots [null, l_1..l_N, m_1..m_K] of a step in one forward pass, each component weighted 1/(N+K).
 
-`composition="monolithic"` is the baseline of the paper: the whole instruction is the single condition
-in training and sampling, same network and budget.
+`composition="monolithic"` is the baseline of the paper: the whole instruction is the single language
+condition in training and sampling, same network and budget.
 
 Plans are videos ``(B, C, T, H, W)`` in [-1, 1] of the T frames after the current one. With
-`diffuse_residual`, the network diffuses ``(future - current) / 2`` instead of the frames themselves.
+`diffuse_residual`, the network diffuses ``(future - reference) / 2``: the reference is the current frame,
+or, for a super-resolution stage of the cascade, the upsampled low-resolution plan it refines.
+Goal inputs are ``{modality: (B, 3, H, W)}`` in [-1, 1] (`image_conditioning`).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import torch
 from torch import Tensor, nn
 from torch.func import functional_call
 
+from lerobot_robodreamer.conditioning import Condition, ConditionSampling, GoalRef, average_by_group, encode_condition_table
 from lerobot_robodreamer.diffusion import VideoSampler, make_scheduler, min_snr_weight, training_target
 from lerobot_robodreamer.ema import ExponentialMovingAverage
 from lerobot_robodreamer.video_unet import VideoUNet, VideoUNetConfig
@@ -32,16 +36,31 @@ COMPOSITIONS = ("compositional", "monolithic")
 
 
 class ConditionalDenoiser(nn.Module):
-    """The trainable parts: the U-Net, the text encoder and the learned null condition (one token)."""
+    """The trainable parts: the U-Net, the text encoder, the learned null condition (one token) and, when
+    enabled, the goal-image / sketch encoder and the Perceiver resampler shared by all conditions."""
 
-    def __init__(self, unet: VideoUNet, text_encoder: nn.Module, cond_dim: int):
+    def __init__(self, unet: VideoUNet, text_encoder: nn.Module, cond_dim: int, goal_encoder: nn.Module | None = None,
+                 perceiver: nn.Module | None = None):
         super().__init__()
         self.unet = unet
         self.text_encoder = text_encoder
         self.null_token = nn.Parameter(torch.randn(1, cond_dim) * 0.02)
+        # Registered only when used, so that the default model's state dict is what it always was.
+        if goal_encoder is not None:
+            self.goal_encoder = goal_encoder
+        if perceiver is not None:
+            self.perceiver = perceiver
 
 
 class VideoWorldModel(nn.Module):
+    """Args beyond the U-Net config and encoders (each a policy config field of the same name):
+    goal_modalities: the multimodal components this model is trained with (subset of GOAL_MODALITIES).
+    goal_condition_prob / goal_only_prob: their rates in the training subsets (see `ConditionSampling`).
+    low_res_noise_aug_max / low_res_noise_aug_sample: a super-resolution stage's augmentation of its
+        low-resolution input, as a fraction of the diffusion schedule (uniform in [0, max] in training,
+        fixed at sampling; Imagen's conditioning augmentation).
+    """
+
     def __init__(
         self,
         unet_config: VideoUNetConfig,
@@ -54,122 +73,179 @@ class VideoWorldModel(nn.Module):
         condition_dropout_prob: float = 0.1,
         diffuse_residual: bool = True,
         ema_decay: float = 0.995,
+        goal_encoder: nn.Module | None = None,
+        perceiver: nn.Module | None = None,
+        goal_modalities: tuple[str, ...] = (),
+        goal_condition_prob: float = 0.5,
+        goal_only_prob: float = 0.2,
+        low_res_noise_aug_max: float = 0.25,
+        low_res_noise_aug_sample: float = 0.1,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
             raise ValueError(f"composition must be one of {COMPOSITIONS}: got {composition!r}.")
+        if goal_modalities and goal_encoder is None:
+            raise ValueError(f"goal_modalities={goal_modalities} need a goal encoder.")
         self.composition = composition
-        self.whole_instruction_prob = whole_instruction_prob
-        self.condition_dropout_prob = condition_dropout_prob
+        self.sampling = ConditionSampling(composition, whole_instruction_prob, condition_dropout_prob,
+                                          goal_condition_prob, goal_only_prob)
+        self.goal_modalities = tuple(goal_modalities)
         self.min_snr_gamma = min_snr_gamma
         self.diffuse_residual = diffuse_residual
+        self.is_super_resolution = unet_config.extra_video_channels > 0
+        self.low_res_noise_aug_max = low_res_noise_aug_max
+        self.low_res_noise_aug_sample = low_res_noise_aug_sample
         self.scheduler = make_scheduler(num_train_timesteps, prediction_type)
-        self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim)
+        self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
 
     # ---- conditions -------------------------------------------------------------------------------------
     def conditions_for(self, instruction: str, components: list[str]) -> list[str]:
-        """The conditions composed at sampling time for one sample: its components, or the sentence."""
+        """The language conditions composed at sampling time for one sample: its components, or the sentence."""
         if self.composition == "monolithic" or not components:
             return [instruction]
         return list(components)
 
-    def encode_conditions(self, condition_lists: list[list[str | None]], use_ema: bool = False) -> tuple[Tensor, Tensor]:
-        """Strings (``None`` = null condition) -> tokens ``(B, S, L, D)`` and their mask ``(B, S, L)``.
+    def sample_training_conditions(self, instruction: str, components: list[str], rng: random.Random,
+                                   goal_modalities: tuple[str, ...] = (), row: int = 0) -> list[Condition]:
+        """The hybrid objective's choice of conditions for one training sample (row `row` of the batch)."""
+        return self.sampling.sample(instruction, components, rng, goal_modalities, row)
+
+    def encode_conditions(self, condition_lists: list[list[Condition]], use_ema: bool = False,
+                          goals: dict[str, Tensor] | None = None) -> tuple[Tensor, Tensor]:
+        """Conditions (``None`` = null, str, `GoalRef`) -> tokens ``(B, S, L, D)`` and mask ``(B, S, L)``.
 
         Rows are padded to the longest list with null slots (mask them out with the component mask).
-        Every distinct string is encoded once per call.
+        Every distinct string and goal image is encoded once per call.
         """
-        distinct = list(dict.fromkeys(s for row in condition_lists for s in row if s is not None))
-        null = self.ema.shadow("null_token") if use_ema else self.denoiser.null_token  # (1, D)
-        if distinct:
-            if use_ema:
-                enc = self.denoiser.text_encoder
-                text_tokens, text_mask = functional_call(enc, self.ema.averaged("text_encoder."), (distinct,), strict=False)
-            else:
-                text_tokens, text_mask = self.denoiser.text_encoder(distinct)  # (U, L, D), (U, L)
-        else:
-            text_tokens = null.new_zeros(0, 1, null.shape[-1])
-            text_mask = torch.zeros(0, 1, dtype=torch.bool, device=null.device)
-        length = max(text_tokens.shape[1], 1)
-        null_tokens = null.new_zeros(1, length, null.shape[-1])
-        null_tokens[:, 0] = null
-        null_mask = torch.zeros(1, length, dtype=torch.bool, device=null.device)
-        null_mask[:, 0] = True
-        table = torch.cat([null_tokens, text_tokens], dim=0)  # row 0 = null
-        table_mask = torch.cat([null_mask, text_mask], dim=0)
-        index = {s: i + 1 for i, s in enumerate(distinct)}
-        slots = max(len(row) for row in condition_lists)
-        ids = torch.zeros(len(condition_lists), slots, dtype=torch.long, device=null.device)
-        for b, row in enumerate(condition_lists):
-            for j, s in enumerate(row):
-                ids[b, j] = 0 if s is None else index[s]
-        return table[ids], table_mask[ids]
+        d = self.denoiser
+
+        def run(name: str):
+            module = getattr(d, name)
+            if not use_ema:
+                return module
+            averaged = self.ema.averaged(name + ".")
+            return lambda *args: functional_call(module, averaged, args, strict=False)
+
+        null = self.ema.shadow("null_token") if use_ema else d.null_token  # (1, D)
+        return encode_condition_table(
+            condition_lists, null, run("text_encoder"),
+            goal_fn=run("goal_encoder") if hasattr(d, "goal_encoder") else None, goals=goals,
+            perceiver_fn=run("perceiver") if hasattr(d, "perceiver") else None,
+        )
 
     # ---- training ---------------------------------------------------------------------------------------
-    def to_target(self, future: Tensor, first_frame: Tensor) -> Tensor:
-        return (future - first_frame[:, :, None]) / 2 if self.diffuse_residual else future
+    def to_target(self, future: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
+        if not self.diffuse_residual:
+            return future
+        reference = low_res if low_res is not None else first_frame[:, :, None]
+        return (future - reference) / 2
 
-    def from_target(self, x0: Tensor, first_frame: Tensor) -> Tensor:
-        return (first_frame[:, :, None] + 2 * x0).clamp(-1, 1) if self.diffuse_residual else x0.clamp(-1, 1)
+    def from_target(self, x0: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
+        if not self.diffuse_residual:
+            return x0.clamp(-1, 1)
+        reference = low_res if low_res is not None else first_frame[:, :, None]
+        return (reference + 2 * x0).clamp(-1, 1)
 
-    def sample_training_conditions(self, instruction: str, components: list[str], rng: random.Random) -> list[str | None]:
-        """The hybrid objective's choice of conditions for one training sample."""
-        if rng.random() < self.condition_dropout_prob:
-            return [None]
-        if self.composition == "monolithic" or not components or rng.random() < self.whole_instruction_prob:
-            return [instruction]
-        size = rng.randint(1, len(components))
-        return rng.sample(components, size)
+    def _low_res_context(self, low_res: Tensor | None, level: float | None, generator: torch.Generator | None) -> tuple[Tensor, ...]:
+        """A super-resolution stage's extra network inputs: the noise-augmented low-res plan and its level."""
+        if not self.is_super_resolution:
+            if low_res is not None:
+                raise ValueError("low_res was given to a base (not super-resolution) world model.")
+            return ()
+        if low_res is None:
+            raise ValueError("A super-resolution world model needs low_res, the upsampled low-resolution plan (B, C, T, H, W).")
+        b, steps = low_res.shape[0], self.scheduler.config.num_train_timesteps
+        if level is None:  # training: a random level per sample in [0, max]
+            frac = torch.rand(b, generator=generator, device=low_res.device) * self.low_res_noise_aug_max
+        else:
+            frac = torch.full((b,), float(level), device=low_res.device)
+        t_aug = (frac * (steps - 1)).round().long()
+        noise = torch.randn(low_res.shape, generator=generator, device=low_res.device)
+        augmented = torch.where((t_aug > 0).view(b, 1, 1, 1, 1), self.scheduler.add_noise(low_res, noise, t_aug), low_res)
+        return augmented, t_aug
 
     def loss(self, future: Tensor, first_frame: Tensor, instructions: list[str], components: list[list[str]],
-             generator: torch.Generator | None = None, rng: random.Random | None = None) -> tuple[Tensor, dict]:
-        """Hybrid denoising loss. future: (B, C, T, H, W), first_frame: (B, C, H, W), both in [-1, 1]."""
+             generator: torch.Generator | None = None, rng: random.Random | None = None,
+             goals: dict[str, Tensor] | None = None, low_res: Tensor | None = None,
+             chosen: list[list[Condition]] | None = None) -> tuple[Tensor, dict]:
+        """Hybrid denoising loss. future: (B, C, T, H, W), first_frame: (B, C, H, W), both in [-1, 1].
+
+        goals: {modality: (B, 3, H, W)} for the model's goal modalities; low_res: (B, C, T, H, W), the
+        upsampled low-resolution plan (super-resolution stages only); chosen: the conditions per sample,
+        instead of drawing them (tests; e.g. ``[["move red block", GoalRef("goal_image", 0)], ...]``).
+        """
         rng = rng or random.Random(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
         b, device = future.shape[0], future.device
-        x0 = self.to_target(future, first_frame)
+        x0 = self.to_target(future, first_frame, low_res)
         noise = torch.randn(x0.shape, generator=generator, device=device)
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (b,), generator=generator, device=device)
         noisy = self.scheduler.add_noise(x0, noise, t)
+        context = self._low_res_context(low_res, None, generator)
 
-        chosen = [self.sample_training_conditions(i, c, rng) for i, c in zip(instructions, components)]
+        available = tuple(m for m in self.goal_modalities if goals is not None and m in goals)
+        if chosen is None:
+            chosen = [self.sample_training_conditions(i, c, rng, available, row)
+                      for row, (i, c) in enumerate(zip(instructions, components))]
         owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)  # (M,)
-        tokens, mask = self.encode_conditions([[s] for row in chosen for s in row])  # (M, 1, L, D)
-        pred = self.denoiser.unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0])
-        # Average the predictions of each sample's chosen conditions (eq. 4).
-        summed = torch.zeros_like(x0).index_add_(0, owner, pred)
-        counts = torch.bincount(owner, minlength=b).to(pred.dtype).view(b, *([1] * (pred.dim() - 1)))
-        averaged = summed / counts
+        flat = [s for row in chosen for s in row]
+        is_goal = torch.tensor([isinstance(s, GoalRef) for s in flat], dtype=torch.bool, device=device)
+        tokens, mask = self.encode_conditions([[s] for s in flat], goals=goals)  # (M, 1, L, D)
+        pred = self.denoiser.unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0],
+                                  *(c[owner] for c in context))
+        averaged = average_by_group(pred, owner, is_goal, b)  # eq. 4 / eq. 7
 
         target = training_target(self.scheduler, x0, noise, t)
         per_sample = (averaged - target).pow(2).flatten(1).mean(1)
         weight = min_snr_weight(self.scheduler, t, self.min_snr_gamma)
         loss = (weight * per_sample).mean()
-        return loss, {"diffusion_loss": loss.item(), "conditions_per_sample": owner.numel() / b}
+        info = {"diffusion_loss": loss.item(), "conditions_per_sample": owner.numel() / b}
+        if self.goal_modalities:
+            info["goal_conditions_per_sample"] = is_goal.sum().item() / b
+        return loss, info
 
     # ---- sampling ---------------------------------------------------------------------------------------
     def _ema_unet(self, *args: Tensor) -> Tensor:
         return functional_call(self.denoiser.unet, self.ema.averaged("unet."), args, strict=False)
 
+    def sampling_conditions(self, instructions: list[str], components: list[list[str]], goal_modalities: tuple[str, ...] = (),
+                            use_language: bool = True) -> list[list[Condition]]:
+        """Per sample the slot layout [null, l_1..l_N, m_1..m_K] composed at sampling time (eq. 6)."""
+        rows = []
+        for b, (instruction, comps) in enumerate(zip(instructions, components)):
+            language = self.conditions_for(instruction, comps) if use_language else []
+            rows.append([None, *language, *(GoalRef(m, b) for m in goal_modalities)])
+        if any(len(r) == 1 for r in rows):
+            raise ValueError("Sampling needs at least one condition: language (use_language) or a goal modality.")
+        return rows
+
     @torch.no_grad()
     def sample(self, first_frame: Tensor, instructions: list[str], components: list[list[str]], num_frames: int,
                num_inference_steps: int, guidance_scale: float, generator: torch.Generator | None = None,
-               noise: Tensor | None = None, use_ema: bool = True, batched: bool = True) -> Tensor:
-        """Imagine the next `num_frames` frames. first_frame: (B, C, H, W) in [-1, 1] -> (B, C, T, H, W)."""
-        conditions = [[None, *self.conditions_for(i, c)] for i, c in zip(instructions, components)]
-        tokens, token_mask = self.encode_conditions(conditions, use_ema=use_ema)  # (B, N+1, L, D)
+               noise: Tensor | None = None, use_ema: bool = True, batched: bool = True,
+               goals: dict[str, Tensor] | None = None, use_language: bool = True, low_res: Tensor | None = None) -> Tensor:
+        """Imagine the next `num_frames` frames. first_frame: (B, C, H, W) in [-1, 1] -> (B, C, T, H, W).
+
+        goals: {modality: (B, 3, H, W)}: every modality given (and trained) is one more component;
+        use_language=False composes the goal components only; low_res: a super-resolution stage's input.
+        """
+        modalities = tuple(m for m in self.goal_modalities if goals is not None and m in goals)
+        conditions = self.sampling_conditions(instructions, components, modalities, use_language)
+        tokens, token_mask = self.encode_conditions(conditions, use_ema=use_ema, goals=goals)  # (B, S, L, D)
         n = tokens.shape[1] - 1
         component_mask = torch.zeros(len(conditions), n, dtype=torch.bool, device=first_frame.device)
         for b, row in enumerate(conditions):
             component_mask[b, : len(row) - 1] = True
         c, h, w = first_frame.shape[1:]
+        context = self._low_res_context(low_res, self.low_res_noise_aug_sample, generator) if self.is_super_resolution else ()
         sampler = VideoSampler(self.scheduler, num_inference_steps, guidance_scale)
         x0 = sampler.sample(
             self._ema_unet if use_ema else self.denoiser.unet,
             first_frame, tokens, token_mask, component_mask,
             shape=(first_frame.shape[0], c, num_frames, h, w), generator=generator, noise=noise, batched=batched,
+            context=context,
         )
-        return self.from_target(x0, first_frame)
+        return self.from_target(x0, first_frame, low_res)
 
     @torch.no_grad()
     def update_ema(self) -> None:

@@ -51,3 +51,64 @@ def test_missing_pretrained_encoder_is_a_clear_error(tmp_path):
         make_text_encoder("pretrained", 16, None, 0, 16)
     with pytest.raises(ValueError, match="Unknown text encoder"):
         make_text_encoder("clip-please", 16, None, 0, 16)
+
+
+VOCAB = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]", "pick", "red", "block", "move", "near", "blue"]
+
+
+def write_word_tokenizer(path):
+    """A WordPiece tokenizer over a tiny vocabulary (any tokenizer works: the model path is what is tested)."""
+    from transformers import BertTokenizerFast
+
+    (path / "vocab.txt").write_text("\n".join(VOCAB) + "\n")
+    BertTokenizerFast(vocab_file=str(path / "vocab.txt")).save_pretrained(path)
+
+
+def write_tiny_t5_encoder(path):
+    from transformers import T5Config, T5EncoderModel
+
+    write_word_tokenizer(path)
+    config = T5Config(vocab_size=len(VOCAB), d_model=8, d_kv=4, d_ff=16, num_layers=1, num_heads=2,
+                      decoder_start_token_id=0)
+    torch.manual_seed(0)
+    T5EncoderModel(config).save_pretrained(path)
+
+
+def write_tiny_t5_full(path):
+    """A full encoder-decoder T5 checkpoint: only its encoder must be loaded."""
+    from transformers import T5Config, T5Model
+
+    write_word_tokenizer(path)
+    config = T5Config(vocab_size=len(VOCAB), d_model=8, d_kv=4, d_ff=16, num_layers=1, num_heads=2,
+                      decoder_start_token_id=0)
+    torch.manual_seed(0)
+    T5Model(config).save_pretrained(path)
+
+
+def write_tiny_clip_text(path):
+    from transformers import CLIPTextConfig, CLIPTextModel
+
+    write_word_tokenizer(path)
+    config = CLIPTextConfig(vocab_size=len(VOCAB), hidden_size=8, intermediate_size=16, num_hidden_layers=1,
+                            num_attention_heads=2, max_position_embeddings=32, eos_token_id=3, bos_token_id=2, pad_token_id=0)
+    torch.manual_seed(0)
+    CLIPTextModel(config).save_pretrained(path)
+
+
+@pytest.mark.parametrize("writer", [write_tiny_t5_encoder, write_tiny_t5_full, write_tiny_clip_text],
+                         ids=["t5_encoder", "t5_full", "clip_text"])
+def test_t5_encoder_and_clip_text_load_frozen_and_cache_each_string_once(tmp_path, writer, monkeypatch):
+    writer(tmp_path)
+    enc = make_text_encoder("pretrained", 16, str(tmp_path), 0, 16)
+    name = type(enc.encoder).__name__
+    assert name in {"T5EncoderModel", "CLIPTextTransformer"}, name  # T5: no decoder was built
+    assert not any(p.requires_grad for p in enc.encoder.parameters())
+    calls = []
+    original = enc._encode_uncached
+    monkeypatch.setattr(enc, "_encode_uncached", lambda texts: (calls.append(list(texts)), original(texts))[1])
+    tokens, mask = enc(["pick red block", "near blue block", "pick red block"])
+    enc(["near blue block", "move red block"])
+    assert calls == [["pick red block", "near blue block"], ["move red block"]]  # each distinct string once
+    assert enc.num_encoded == 3
+    assert tokens.shape[0] == 3 and tokens.shape[-1] == 16 and mask.any(1).all()
+    torch.testing.assert_close(tokens[0], tokens[2])
