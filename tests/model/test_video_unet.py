@@ -61,3 +61,22 @@ def test_bad_config_and_bad_size_are_reported():
     with pytest.raises(ValueError, match="divisible by 4"):
         net(torch.randn(1, 3, 2, 10, 10), torch.tensor([1]), torch.randn(1, 3, 10, 10), torch.randn(1, 2, 16),
             torch.ones(1, 2, dtype=torch.bool))
+
+
+def test_temporal_attention_sits_in_the_last_encoder_and_first_decoder_block():
+    """Paper appendix: temporal attention in the last block of the encoder and the first of the decoder."""
+    net = VideoUNet(small_config(temporal_attention=True))
+    assert [level.temporal is not None for level in net.down] == [False, False, True]
+    assert [level.temporal is not None for level in net.up] == [True, False, False]  # up[0] = first decoder block
+    assert net.mid.temporal is None
+    assert all(level.temporal is None for level in (*VideoUNet(small_config()).down, *VideoUNet(small_config()).up))
+
+
+def test_cross_attention_only_at_the_coarse_levels_of_attention_levels():
+    from lerobot_robodreamer.video_unet import AttentionBlock
+
+    net = VideoUNet(small_config())  # attention_levels=(False, True, True)
+    has = lambda level: any(isinstance(a, AttentionBlock) and a.cross for a in level.attentions)  # noqa: E731
+    assert [has(level) for level in net.down] == [False, True, True]
+    assert [has(level) for level in net.up] == [True, True, False]
+    assert has(net.mid)
