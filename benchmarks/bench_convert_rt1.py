@@ -35,8 +35,8 @@ start = time.perf_counter()
 report = convert(ConversionOptions(input=Path(args["input"]), output=Path(args["output"]), repo_id="local/bench_rt1",
                                    workers=args["workers"], use_videos=args["use_videos"]))
 seconds = time.perf_counter() - start
-print(json.dumps({"seconds": seconds, "episodes": report.episodes, "frames": report.frames,
-                  "input_bytes": report.input_bytes}))
+print(json.dumps({"seconds": seconds, "seconds_merge": report.seconds_merge, "episodes": report.episodes,
+                  "frames": report.frames, "input_bytes": report.input_bytes}))
 """
 
 
@@ -44,17 +44,21 @@ def run_and_watch_memory(command: list[str], env: dict) -> tuple[subprocess.Comp
     """Run `command`, sampling the RSS of it and all its descendants (workers, forkserver) every 0.1 s."""
     import psutil
 
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    root, largest, total = psutil.Process(process.pid), 0, 0
-    while process.poll() is None:
-        try:
-            tree = [root, *root.children(recursive=True)]
-            rss = [p.memory_info().rss for p in tree]
-        except psutil.Error:  # a process ended between listing and reading
-            continue
-        largest, total = max(largest, *rss), max(total, sum(rss))
-        time.sleep(0.1)
-    stdout, stderr = process.communicate()
+    # Output goes to files, not pipes: a pipe nobody reads while polling fills up (the AV1 encoder logs a
+    # lot) and blocks the child.
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        process = subprocess.Popen(command, stdout=out, stderr=err, text=True, env=env)
+        root, largest, total = psutil.Process(process.pid), 0, 0
+        while process.poll() is None:
+            try:
+                tree = [root, *root.children(recursive=True)]
+                rss = [p.memory_info().rss for p in tree]
+            except psutil.Error:  # a process ended between listing and reading
+                continue
+            largest, total = max(largest, *rss), max(total, sum(rss))
+            time.sleep(0.1)
+        out.seek(0), err.seek(0)
+        stdout, stderr = out.read(), err.read()
     memory = {"peak_rss_largest_process_mib": largest / 2**20, "peak_rss_all_processes_mib": total / 2**20}
     return subprocess.CompletedProcess(command, process.returncode, stdout, stderr), memory
 
@@ -82,6 +86,26 @@ def run_one(input_dir: Path, output: Path, workers: int, use_videos: bool) -> di
         "frames_per_s": measured["frames"] / seconds,
         "input_mb_per_s": measured["input_bytes"] / 1e6 / seconds,
     }
+
+
+def reader_peak_mib(tfds_dir: Path) -> float:
+    """Peak Python-heap memory (tracemalloc) of reading and decoding every episode of `tfds_dir`, no writer."""
+    import tracemalloc
+
+    from lerobot_robodreamer_converters.episode import EpisodeDecoder
+    from lerobot_robodreamer_converters.mapping import RT1
+    from lerobot_robodreamer_converters.tfds_metadata import load_tfds_dataset
+    from lerobot_robodreamer_converters.tfrecord import iter_records
+
+    dataset = load_tfds_dataset(tfds_dir)
+    decoder = EpisodeDecoder(RT1, dataset)
+    tracemalloc.start()
+    for shard in dataset.shard_paths("train"):
+        for index, payload in enumerate(iter_records(shard)):
+            decoder.decode(payload, shard, index)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / 2**20
 
 
 def report(run: dict) -> None:
@@ -123,6 +147,10 @@ def main() -> None:
         one_shard = replicate_tfds_dataset(sample, tmp / "one" / "fractal20220817_data" / "0.1.0", 1, total)
         runs.append(run_one(one_shard, tmp / "out_one_shard", 1, True) | {"layout": f"1x{total}"})
         report(runs[-1])
+        # The reader alone, on one shard 8x bigger again: its peak is one episode, not one shard.
+        big_shard = replicate_tfds_dataset(sample, tmp / "big" / "fractal20220817_data" / "0.1.0", 1, 8 * total)
+        reader = {f"1x{total}": reader_peak_mib(one_shard), f"1x{8 * total}": reader_peak_mib(big_shard)}
+        print(f"reader + decoder alone, peak traced memory: {reader} MiB")
 
     best = max(
         (r for r in runs if r["storage"] == "video" and r["layout"] == layout), key=lambda r: r["episodes_per_s"]
@@ -152,6 +180,7 @@ def main() -> None:
         },
         "date": time.strftime("%Y-%m-%d"),
         "runs": runs,
+        "reader_peak_traced_mib_by_shard_layout": reader,
         "full_rt1_estimate": estimate,
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)

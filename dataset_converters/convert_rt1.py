@@ -65,11 +65,15 @@ class ConversionReport:
     frames: int
     episodes_skipped: int
     skipped: list[dict] = field(default_factory=list)
-    seconds: float = 0.0
+    seconds: float = 0.0  # whole run; of which:
+    seconds_merge: float = 0.0  # aggregate_datasets + publish (it copies every part once)
     input_bytes: int = 0
 
     def summary(self) -> str:
-        lines = [f"Wrote {self.episodes} episodes ({self.frames} frames) to {self.output} in {self.seconds:.1f} s."]
+        lines = [
+            f"Wrote {self.episodes} episodes ({self.frames} frames) to {self.output} in {self.seconds:.1f} s "
+            f"(merge {self.seconds_merge:.1f} s)."
+        ]
         if self.skipped:
             lines.append(self.faults())
         return "\n".join(lines)
@@ -285,7 +289,8 @@ def merge_parts(
         )
         tasks = LeRobotDatasetMetadata(settings.repo_id, root=merged).tasks.index
         write_components_file(merged, tasks)
-        provenance = {"source": settings.input_dir, "mapping": asdict(settings.mapping), **asdict(report)}
+        counts = {k: v for k, v in asdict(report).items() if not k.startswith("seconds")}  # not known yet
+        provenance = {"source": settings.input_dir, "mapping": asdict(settings.mapping), **counts}
         write_json_atomic(merged / REPORT_FILE, provenance)
         write_json_atomic(merged_marker, {"episodes": report.episodes})
     _publish(merged, output)
@@ -316,10 +321,12 @@ def convert(options: ConversionOptions) -> ConversionReport:
     if is_finished_dataset(options.output):  # only reached with --resume: _claim_output refuses otherwise
         logger.info("%s already holds the finished conversion; nothing to do.", options.output)
         saved = json.loads((options.output / REPORT_FILE).read_text())
-        report = ConversionReport(**{k: saved[k] for k in ConversionReport.__dataclass_fields__})
+        report = ConversionReport(**{k: saved[k] for k in ConversionReport.__dataclass_fields__ if k in saved})
     else:
         results = run_parts(plans, settings, options.workers)
+        merge_start = time.perf_counter()
         report = merge_parts(plans, results, settings, options.output)
+        report.seconds_merge = time.perf_counter() - merge_start
         report.seconds = time.perf_counter() - start
     if options.push_to_hub:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset

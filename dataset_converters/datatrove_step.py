@@ -130,6 +130,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     slurm_args = {k: args.pop(k) for k in ("partition", "time", "cpus_per_task", "mem_per_cpu_gb")}
     if executor_args["slurm"] and not slurm_args["partition"]:
         parser.error("--slurm needs --partition")
+    if args["push_to_hub"]:  # on Slurm, run() only submits: nothing is finished to push when it returns
+        parser.error(
+            "--push-to-hub: once the merge job is done, run robodreamer-convert-rt1 with the same options "
+            "and --resume --push-to-hub."
+        )
     options = ConversionOptions(**args)
     _, merge = make_executors(options, **executor_args, **(slurm_args if executor_args["slurm"] else {}))
     merge.run()  # runs (or submits) the conversion first: `depends`
