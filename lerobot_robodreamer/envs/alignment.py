@@ -27,7 +27,7 @@ import numpy as np
 from .tasks import DIRECTIONS, Instruction, parse_task
 
 # Hue windows (degrees) of the rendered block colours (measured medians: red 0, orange 34, yellow 58,
-# green 125, cyan 183, blue 228, purple 278, pink 325). Windows wrap around 360 for red.
+# green 125, cyan 183, blue 228, purple 278). Windows wrap around 360 for red.
 HUE_WINDOWS: dict[str, tuple[float, float]] = {
     "red": (345.0, 16.0),
     "orange": (22.0, 45.0),
@@ -35,8 +35,7 @@ HUE_WINDOWS: dict[str, tuple[float, float]] = {
     "green": (90.0, 160.0),
     "cyan": (165.0, 200.0),
     "blue": (205.0, 255.0),
-    "purple": (260.0, 302.0),
-    "pink": (308.0, 342.0),
+    "purple": (260.0, 310.0),
 }
 MIN_SATURATION = 0.35  # block pixels; the table (0.12), bowl (~0) and gripper (~0.1) stay below
 MIN_VALUE = 0.25  # excludes the dark gripper and deep shadow

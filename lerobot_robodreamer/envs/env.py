@@ -55,7 +55,7 @@ class RoboDreamerTabletopEnv(gym.Env):
         task: one template instruction ("move red block near blue block") or a split name
             ("train", "test_unseen", "test_seen"; an instruction is drawn per episode from the seed).
         image_size: rendered square resolution (pixels).
-        n_distractors: extra blocks in distractor colours (0..4), never named by instructions.
+        n_distractors: extra blocks in distractor colours (0..3), never named by instructions.
         max_displacement: metres of TCP travel per step for an action of magnitude 1.
         episode_length: steps before truncation (``_max_episode_steps``).
         terminate_on_success: end the episode at the first successful state.

@@ -32,7 +32,8 @@ from .world import (
     WorldSpec,
 )
 
-MIN_BLOCK_SEP = 0.12  # centre distance between any two blocks at the start
+MIN_BLOCK_SEP = 0.10  # centre distance between any two blocks at the start (a 2 cm gap)
+TARGET_CLEARANCE = 0.12  # other blocks' distance from X's destination (room to put X down)
 MIN_TRAVEL = 0.10  # X starts at least this far from its destination: every task shows real motion
 BOWL_CLEARANCE = 0.03  # free gap between a block (or a pushed path) and the bowl's outer walls
 # Open fingers reach FINGER_OPEN_GAP_HALF + 2 * finger half-thickness along x and a finger half-depth
@@ -45,7 +46,9 @@ PUSHER_BACKOFF = 0.075  # TCP distance behind X where the expert's closed finger
 NEAR_MAX_ANGLE_FROM_Y = np.deg2rad(25.0)  # "near" targets lie front/behind Y: the fingers close along x,
 # and at 10 cm a larger angle would overlap the two cubes
 PUSH_MIN_LEG = 0.015  # push legs shorter than this are skipped (the success bands absorb them)
-MAX_ATTEMPTS = 2000
+MAX_ATTEMPTS = 200  # layouts restarted from scratch
+SPOT_TRIES = 64  # candidate positions drawn at once per block ...
+SPOT_BATCHES = 4  # ... up to this many times before the layout restarts
 
 
 @dataclass
@@ -144,7 +147,7 @@ def _valid(ins: Instruction, positions: dict[str, np.ndarray], bowl: np.ndarray)
             return False
         free = [p for n, p in positions.items() if n not in (x, ins.ref)]
         if ins.relation != "on":
-            if any(float(np.linalg.norm(p[:2] - target)) < MIN_BLOCK_SEP for p in free):
+            if any(float(np.linalg.norm(p[:2] - target)) < TARGET_CLEARANCE for p in free):
                 return False
             if not _fingers_clear(np.r_[target, 0.0], [p for n, p in positions.items() if n != x]):
                 return False
@@ -156,29 +159,45 @@ def _valid(ins: Instruction, positions: dict[str, np.ndarray], bowl: np.ndarray)
     return not check_success(ins, state)
 
 
+def _free_spots(rng, bowl: np.ndarray, placed: dict[str, np.ndarray]) -> list[np.ndarray]:
+    """Of SPOT_TRIES random table positions, those off the bowl and MIN_BLOCK_SEP from placed blocks."""
+    xy = rng.uniform(-WORKSPACE_HALF, WORKSPACE_HALF, size=(SPOT_TRIES, 2))
+    ok = np.max(np.abs(xy - bowl[:2]), axis=1) >= BOWL_OUTER_HALF + BLOCK_HALF + BOWL_CLEARANCE
+    for q in placed.values():
+        ok &= np.linalg.norm(xy - q[:2], axis=1) >= MIN_BLOCK_SEP
+    return [np.r_[p, BLOCK_HALF] for p in xy[ok]]
+
+
 def sample_layout(ins: Instruction, spec: WorldSpec, rng: np.random.Generator) -> Layout:
-    """A random solvable layout for `ins`. Raises RuntimeError if none is found (a too-crowded world)."""
+    """A random solvable layout for `ins`. Raises RuntimeError if none is found (a too-crowded world).
+
+    The bowl and the instruction's blocks are drawn first until the task is solvable; the other blocks
+    are then added one at a time, each re-drawn until it keeps the task solvable (not on the path,
+    the destination or the fingers' room).
+    """
     names = spec.block_names
+    main = [n for n in (ins.obj, ins.ref) if n]
     for _ in range(MAX_ATTEMPTS):
         bowl = np.r_[rng.uniform(-BOWL_CENTER_HALF, BOWL_CENTER_HALF, size=2), 0.0]
         positions: dict[str, np.ndarray] = {}
         if ins.relation == "from bowl":
             positions[ins.obj] = np.r_[bowl[:2], BOWL_FLOOR + BLOCK_HALF]
-        ok = True
-        for name in names:
-            if name in positions:
-                continue
-            for _ in range(60):
-                p = np.r_[rng.uniform(-WORKSPACE_HALF, WORKSPACE_HALF, size=2), BLOCK_HALF]
-                if _off_bowl(p, bowl, BLOCK_HALF + BOWL_CLEARANCE) and all(
-                    float(np.linalg.norm(p[:2] - q[:2])) >= MIN_BLOCK_SEP for q in positions.values()
-                ):
-                    positions[name] = p
+        for name in main:
+            if name not in positions and (spots := _free_spots(rng, bowl, positions)):
+                positions[name] = spots[0]
+        if len(positions) < len(main) or not _valid(ins, positions, bowl):
+            continue
+        for name in (n for n in names if n not in positions):
+            spot = None
+            for _ in range(SPOT_BATCHES):
+                candidates = _free_spots(rng, bowl, positions)
+                spot = next((p for p in candidates if _valid(ins, {**positions, name: p}, bowl)), None)
+                if spot is not None:
                     break
-            else:
-                ok = False
+            if spot is None:
                 break
-        if ok and _valid(ins, positions, bowl):
+            positions[name] = spot
+        if len(positions) == len(names):
             return Layout(positions={n: positions[n] for n in names}, bowl_pos=bowl)
     raise RuntimeError(
         f"Could not sample a solvable layout for {ins.text!r} with {len(names)} blocks in "

@@ -28,8 +28,7 @@ DISTRACTOR_COLORS: dict[str, tuple[float, float, float]] = {
     "purple": (0.55, 0.12, 0.80),
     "orange": (0.95, 0.50, 0.05),
     "cyan": (0.05, 0.80, 0.85),
-    "pink": (0.95, 0.35, 0.65),
-}
+}  # at most 3: with 7 blocks and the bowl a solvable random layout is still found quickly
 TABLE_RGB = (0.50, 0.47, 0.44)
 BOWL_RGB = (0.93, 0.93, 0.93)
 GRIPPER_RGB = (0.22, 0.22, 0.24)
@@ -74,7 +73,8 @@ class WorldSpec:
         if not 0 <= self.n_distractors <= len(DISTRACTOR_COLORS):
             raise ValueError(
                 f"n_distractors={self.n_distractors} is out of range: expected 0..{len(DISTRACTOR_COLORS)} "
-                f"(distractor colours: {', '.join(DISTRACTOR_COLORS)})."
+                f"(distractor colours: {', '.join(DISTRACTOR_COLORS)}); more blocks do not fit on the table "
+                "with room left to solve every task."
             )
 
     @property

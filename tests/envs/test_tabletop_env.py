@@ -96,7 +96,7 @@ def test_non_finite_action():
 @pytest.mark.parametrize("kwargs, match", [
     ({"task": "fly red block home"}, "Unknown tabletop instruction"),
     ({"task": "validation"}, "Unknown split name 'validation'"),
-    ({"task": TEXT, "n_distractors": 5}, "n_distractors=5"),
+    ({"task": TEXT, "n_distractors": 4}, "n_distractors=4"),  # more blocks than fit
     ({"task": TEXT, "image_size": 4}, "image_size=4"),
     ({"task": TEXT, "render_mode": "human"}, "render_mode='human'"),
 ])
@@ -106,10 +106,10 @@ def test_bad_construction(kwargs, match):
 
 
 def test_distractors_add_blocks():
-    env = RoboDreamerTabletopEnv(task=TEXT, n_distractors=4)
+    env = RoboDreamerTabletopEnv(task=TEXT, n_distractors=3)
     env.reset(seed=1)
     positions = env.scene_state().positions
-    assert len(positions) == 8 and "purple" in positions
+    assert len(positions) == 7 and "purple" in positions
     assert all(abs(p[2] - BLOCK_HALF) < 0.005 for p in positions.values())
 
 
