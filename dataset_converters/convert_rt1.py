@@ -354,7 +354,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--mapping",
         default="rt1",
         choices=sorted(MAPPINGS),
-        help="Feature mapping of the source dataset (default: rt1).",
+        help="Feature mapping of the source dataset (default: rt1). "
+        + "; ".join(f"{name}: {m.description}" for name, m in sorted(MAPPINGS.items())),
     )
     parser.add_argument(
         "--max-episodes", type=int, default=None, help="Convert only the first N episodes (source records)."

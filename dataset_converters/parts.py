@@ -45,12 +45,12 @@ class PartSettings:
 
 @dataclass
 class PartResult:
+    """What a part holds; `skipped` has one dict per bad record: shard, record_index, key, reason, episodes_lost."""
+
     index: int
     episodes: int
     frames: int
-    skipped: list[dict] = field(
-        default_factory=list
-    )  # one per bad record: shard, record_index, key, reason, episodes_lost
+    skipped: list[dict] = field(default_factory=list)
 
     @property
     def episodes_skipped(self) -> int:
