@@ -12,6 +12,11 @@ Glossary, paper symbol -> field:
 | hybrid objective subset S'              | `whole_instruction_prob`, `condition_dropout_prob` |
 | non-compositional baseline ("w/o")      | `composition="monolithic"`             |
 | closed-loop re-planning                 | `replan_every`                         |
+| multimodal components m_j (eq. 6-7)     | `goal_modalities`, `goal_condition_prob`, `goal_only_prob`, `plan_with` |
+| goal image / goal sketch (Canny)        | `goal_image_source`, `sketch_canny_low`, `sketch_canny_high` |
+| image encoder (SD VAE in the paper)     | `image_condition_encoder`, `image_condition_encoder_path` |
+| Perceiver resampler                     | `use_perceiver`, `perceiver_latents`, `perceiver_layers` |
+| three-stage cascade (appendix)          | `cascade_resolutions`, `cascade_stage`, `super_resolution_paths` |
 
 Defaults are a CPU recipe (32x32, 4 generated frames, ~1 M-parameter U-Net) that trains at a useful rate
 on two cores. The paper's scale is a configuration, not a code change, e.g.
@@ -26,6 +31,33 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
+
+GOAL_MODALITIES = ("goal_image", "goal_sketch")
+GOAL_IMAGE_SOURCES = ("episode_last_frame", "feature")
+# Where a goal image may come from at inference, first match wins: the configured key (a dataset feature
+# or an observation the caller adds), what lerobot-eval makes of an env camera named "goal_image"
+# (`pixels={"...": ..., "goal_image": ...}`), and a plain key for direct callers of the policy.
+GOAL_IMAGE_FALLBACK_KEYS = ("observation.images.goal_image", "goal_image")
+
+
+def _str_tuple(value) -> tuple[str, ...]:
+    """A tuple of strings from what draccus gives for ``tuple[str, ...]``.
+
+    Overrides of a *saved* config (``lerobot-eval --policy.path=... --policy.plan_with=[language]``) are
+    decoded in draccus' JSON mode, where ``[language]`` is not JSON and arrives as a string that is then
+    split into characters, ``('[', 'l', ...)``. No real entry here is one character long, so such a tuple is
+    joined and read as the comma-separated list it was (``["language"]`` with JSON quotes also works).
+    """
+    if isinstance(value, str):
+        text = value
+    elif len(value) > 1 and all(isinstance(v, str) and len(v) == 1 for v in value):
+        text = "".join(value)
+    else:
+        return tuple(value)
+    text = text.strip()
+    if text.startswith("[") and text.endswith("]") or text.startswith("(") and text.endswith(")"):
+        text = text[1:-1]
+    return tuple(part.strip().strip("'\"") for part in text.split(",") if part.strip())
 
 
 @PreTrainedConfig.register_subclass("robodreamer")
@@ -71,6 +103,45 @@ class RoboDreamerConfig(PreTrainedConfig):
     whole_instruction_prob: float = 0.2  # hybrid objective: train on the whole sentence this often
     condition_dropout_prob: float = 0.1  # learned null condition, for the unconditional score
     batched_guidance: bool = True  # all N+1 predictions of a DDIM step in one forward pass
+
+    # Multimodal composition (paper section 4.3; lerobot_robodreamer.image_conditioning, .conditioning).
+    # Empty = language only, exactly the model without this section.
+    goal_modalities: tuple[str, ...] = ()  # subset of ("goal_image", "goal_sketch"), each one more component
+    # Where training gets the goal image (the episode's final frame, as in the paper):
+    # - "episode_last_frame": one more observation delta index, `goal_frame_offset`, far past any episode end;
+    #   LeRobot 0.6.1 clamps it to the episode's last frame (and flags it in `<key>_is_pad`, ignored here).
+    #   Cost: one more frame per sample of EVERY observation key (camera and state); with the pyav video
+    #   backend the decoder also runs from the current frame to the episode's end; torchcodec seeks.
+    # - "feature": the dataset holds the goal image as the feature `goal_image_key` (written at dataset time).
+    goal_image_source: str = "episode_last_frame"
+    goal_image_key: str = "observation.goal_image"  # also the key a caller / env uses to pass one at inference
+    goal_frame_offset: int = 100_000  # frames; any value past the longest episode works
+    sketch_canny_low: int = 100  # the goal sketch is cv2.Canny(goal image, low, high): ControlNet's "canny"
+    sketch_canny_high: int = 200
+    image_condition_encoder: str = "conv"  # "conv" (trains from scratch) or "vae" (frozen diffusers AutoencoderKL)
+    image_condition_encoder_path: str | None = None  # local AutoencoderKL directory for "vae" (paper: SD's VAE)
+    image_condition_channels: tuple[int, ...] = (16, 32, 64)  # the "conv" encoder's strided conv widths
+    goal_condition_prob: float = 0.5  # training: each goal modality joins the random subset S' this often
+    goal_only_prob: float = 0.2  # training: ...and then the language components are left out this often
+    plan_with: tuple[str, ...] = ("language", "goal_image", "goal_sketch")  # components composed at inference,
+    # among those available (a goal modality counts when trained and when the batch brings a goal image)
+
+    # Perceiver resampler for every condition (paper: text and image tokens). Off = tokens go to the
+    # U-Net's cross-attention as they are.
+    use_perceiver: bool = False
+    perceiver_latents: int = 8  # tokens per condition after resampling
+    perceiver_layers: int = 2
+
+    # Super-resolution cascade (paper appendix: 8x64x64 -> 8x128x128 -> 8x256x256; lerobot_robodreamer.cascade).
+    # cascade_resolutions lists every stage's frame size; this checkpoint trains stage `cascade_stage`
+    # (0 = the base model, k >= 1 = super-resolution from stage k-1) and needs image_size equal to its entry.
+    # Empty = no cascade (one model at image_size), the CPU default.
+    cascade_resolutions: tuple[int, ...] = ()
+    cascade_stage: int = 0
+    super_resolution_paths: tuple[str, ...] = ()  # on a base checkpoint: stage 1, 2, ... checkpoints run after it
+    low_res_noise_aug_max: float = 0.25  # stage >= 1: training noise on the low-res input, fraction of the schedule
+    low_res_noise_aug_sample: float = 0.1  # stage >= 1: the same at inference (Imagen's conditioning augmentation)
+    cascade_actions_from: str = "last"  # inverse dynamics of the "last" stage on its plan, or of the "base"
 
     # Inverse dynamics (lerobot_robodreamer.inverse_dynamics)
     idm_hidden_dim: int = 256
@@ -125,12 +196,63 @@ class RoboDreamerConfig(PreTrainedConfig):
             )
         if self.prediction_type not in ("v_prediction", "epsilon", "sample"):
             raise ValueError(f"prediction_type must be v_prediction, epsilon or sample. Got {self.prediction_type=}.")
+        self._validate_paper_extensions()
+
+    def _validate_paper_extensions(self) -> None:
+        self.goal_modalities = _str_tuple(self.goal_modalities)
+        self.plan_with = _str_tuple(self.plan_with)
+        self.cascade_resolutions = tuple(self.cascade_resolutions)
+        self.super_resolution_paths = _str_tuple(self.super_resolution_paths)
+        bad = [m for m in self.goal_modalities if m not in GOAL_MODALITIES] + (
+            ["(repeated)"] if len(set(self.goal_modalities)) != len(self.goal_modalities) else [])
+        if bad:
+            raise ValueError(f"goal_modalities must be distinct entries of {GOAL_MODALITIES}. Got {self.goal_modalities=}.")
+        if any(m not in ("language", *GOAL_MODALITIES) for m in self.plan_with) or not self.plan_with:
+            raise ValueError(f"plan_with must be a non-empty subset of ('language', *{GOAL_MODALITIES}). Got {self.plan_with=}.")
+        if self.goal_image_source not in GOAL_IMAGE_SOURCES:
+            raise ValueError(f"goal_image_source must be one of {GOAL_IMAGE_SOURCES}. Got {self.goal_image_source=}.")
+        if self.image_condition_encoder not in ("conv", "vae"):
+            raise ValueError(f"image_condition_encoder must be 'conv' or 'vae'. Got {self.image_condition_encoder=}.")
+        if self.goal_modalities and self.image_condition_encoder == "vae" and not self.image_condition_encoder_path:
+            raise ValueError("image_condition_encoder='vae' needs image_condition_encoder_path (a local AutoencoderKL directory).")
+        if not 0 <= self.sketch_canny_low <= self.sketch_canny_high:
+            raise ValueError(f"Need 0 <= sketch_canny_low <= sketch_canny_high. Got {self.sketch_canny_low}, {self.sketch_canny_high}.")
+        if self.perceiver_latents < 1 or self.perceiver_layers < 1:
+            raise ValueError(f"perceiver_latents and perceiver_layers must be >= 1. Got {self.perceiver_latents}, {self.perceiver_layers}.")
+        if self.cascade_resolutions:
+            if not 0 <= self.cascade_stage < len(self.cascade_resolutions):
+                raise ValueError(f"cascade_stage must index cascade_resolutions. Got {self.cascade_stage=}, {self.cascade_resolutions=}.")
+            if self.image_size != self.cascade_resolutions[self.cascade_stage]:
+                raise ValueError(
+                    f"Stage {self.cascade_stage} of cascade_resolutions={self.cascade_resolutions} runs at "
+                    f"{self.cascade_resolutions[self.cascade_stage]}x{self.cascade_resolutions[self.cascade_stage]}: set "
+                    f"image_size={self.cascade_resolutions[self.cascade_stage]} (got {self.image_size})."
+                )
+            if list(self.cascade_resolutions) != sorted(set(self.cascade_resolutions)):
+                raise ValueError(f"cascade_resolutions must increase strictly. Got {self.cascade_resolutions}.")
+        elif self.cascade_stage != 0:
+            raise ValueError(f"cascade_stage={self.cascade_stage} needs cascade_resolutions (every stage's frame size).")
+        if self.super_resolution_paths and self.cascade_stage != 0:
+            raise ValueError("super_resolution_paths belongs on the base (cascade_stage=0) checkpoint's config.")
+        if self.cascade_actions_from not in ("last", "base"):
+            raise ValueError(f"cascade_actions_from must be 'last' or 'base'. Got {self.cascade_actions_from=}.")
+
+    @property
+    def is_super_resolution(self) -> bool:
+        return self.cascade_stage > 0
+
+    @property
+    def goal_from_last_frame(self) -> bool:
+        """Training batches carry the goal image as one more camera frame (the episode's last)."""
+        return bool(self.goal_modalities) and self.goal_image_source == "episode_last_frame"
 
     # ---- the LeRobot contract ---------------------------------------------------------------------------
     @property
     def observation_delta_indices(self) -> list[int]:
-        """The current frame and the plan's future frames, every `frame_stride` control steps."""
-        return [k * self.frame_stride for k in range(self.plan_frames + 1)]
+        """The current frame and the plan's future frames, every `frame_stride` control steps; with goal
+        modalities from the episode's last frame, one far-future offset that LeRobot clamps to it."""
+        indices = [k * self.frame_stride for k in range(self.plan_frames + 1)]
+        return indices + [self.goal_frame_offset] if self.goal_from_last_frame else indices
 
     @property
     def action_delta_indices(self) -> list[int]:
@@ -156,14 +278,19 @@ class RoboDreamerConfig(PreTrainedConfig):
     def camera_key(self) -> str:
         if self.image_key is not None:
             return self.image_key
-        if not self.image_features:
+        cameras = [k for k in self.image_features if k not in (self.goal_image_key, *GOAL_IMAGE_FALLBACK_KEYS)]
+        if not cameras:
             raise ValueError("RoboDreamer needs one camera among the input features; none of type VISUAL was given.")
-        return next(iter(self.image_features))
+        return cameras[0]
 
     def validate_features(self) -> None:
         if not self.image_features:
             raise ValueError(
                 f"RoboDreamer needs at least one image input feature (type VISUAL). Got {list(self.input_features)}."
+            )
+        if self.goal_modalities and self.goal_image_source == "feature" and self.goal_image_key not in self.image_features:
+            raise ValueError(
+                f"goal_image_source='feature' needs the image feature {self.goal_image_key!r}; have {list(self.image_features)}."
             )
         if self.image_key is not None and self.image_key not in self.image_features:
             raise ValueError(f"image_key={self.image_key!r} is not an image input feature; have {list(self.image_features)}.")

@@ -7,8 +7,18 @@ sampler, guidance, inverse dynamics, planner).
 Batch contract (after the pre-processor):
 - training: ``<camera>: (B, K+1, C, H, W)`` in [0, 1] at offsets ``0, s, 2s, ..., K*s`` (s = frame_stride,
   K = plan_frames); ``observation.state: (B, K+1, S)``; ``action: (B, K*s, A)`` with ``action_is_pad``;
-  ``task: list[str]``; ``robodreamer_components: list[list[str]]``.
+  ``task: list[str]``; ``robodreamer_components: list[list[str]]``. With goal modalities taken from the
+  episode's last frame, the camera and the state have one more entry, ``K+2``: the goal (dropped here).
 - inference: ``<camera>: (B, C, H, W)``, ``observation.state: (B, S)``, ``task``, components.
+- goal modalities (optional): ``robodreamer_goal_image (B, 3, H, W)`` in [0, 1] and
+  ``robodreamer_goal_sketch (B, 1, H, W)`` from the pre-processor; without the pre-processor, the policy
+  finds the goal image itself (``observation.goal_image`` etc., see `find_goal_image`). At inference a
+  missing goal image means planning from language alone, exactly as without goal modalities.
+
+Super-resolution cascade: a stage-k checkpoint (``cascade_stage=k``) trains like any other, on frames at its
+``image_size``, conditioned on them downsampled to stage k-1's size and upsampled back. A base checkpoint
+with ``super_resolution_paths`` loads those stage checkpoints (`from_pretrained`, lazily, outside its own
+state dict) and runs them after its own plan at inference.
 """
 
 from __future__ import annotations
@@ -22,15 +32,18 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
+from lerobot_robodreamer.cascade import check_stage_chain, low_res_condition, refine_plan
+from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encoder, sketch_to_encoder_input
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
 from lerobot_robodreamer.language import parse_instruction
+from lerobot_robodreamer.perceiver import PerceiverResampler
 from lerobot_robodreamer.planner import RoboDreamerPlanner, prepare_frames
 from lerobot_robodreamer.text_encoding import make_text_encoder
 from lerobot_robodreamer.video_unet import VideoUNetConfig
 from lerobot_robodreamer.world_model import VideoWorldModel
 
 from .configuration_robodreamer import RoboDreamerConfig
-from .processor_robodreamer import COMPONENTS_KEY
+from .processor_robodreamer import COMPONENTS_KEY, GOAL_IMAGE_KEY, GOAL_SKETCH_KEY, find_goal_image
 
 PREDICTED_VIDEO_MIN_SIZE = 128  # imagined plans are upscaled (nearest) to at least this for viewing
 
@@ -45,6 +58,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         self.config = config
         self.planner = build_planner(config)
         self.last_predicted_latents: Tensor | None = None
+        # Super-resolution stages: a plain list, not submodules, so they stay out of this checkpoint.
+        self._super_resolution: list[RoboDreamerPolicy] | None = None
         self.reset()
 
     # ---- LeRobot contract -------------------------------------------------------------------------------
@@ -63,19 +78,23 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         cfg = self.config
         key = cfg.camera_key
         images = self._require(batch, key)
-        expected_t = cfg.plan_frames + 1
+        expected_t = cfg.plan_frames + 1 + int(cfg.goal_from_last_frame)
         if images.dim() != 5 or images.shape[1] != expected_t:
+            goal = " and the episode's last frame (the goal image)" if cfg.goal_from_last_frame else ""
             raise ValueError(
                 f"{key} must be (B, {expected_t}, C, H, W) in training (the current frame and {cfg.plan_frames} "
-                f"future frames every {cfg.frame_stride} steps). Got {tuple(images.shape)}."
+                f"future frames every {cfg.frame_stride} steps{goal}). Got {tuple(images.shape)}."
             )
         self._check_image_shape(key, images.shape[-3:])
-        frames = prepare_frames(images, cfg.image_size)  # (B, K+1, C, S, S) in [-1, 1]
+        goals = self._goal_inputs(batch, required=True)
+        k1 = cfg.plan_frames + 1
+        frames = prepare_frames(images[:, :k1], cfg.image_size)  # (B, K+1, C, S, S) in [-1, 1]; goal frame dropped
         first, future = frames[:, 0], frames[:, 1:].transpose(1, 2)  # (B, C, S, S), (B, C, K, S, S)
         tasks, components = self._tasks_and_components(batch, images.shape[0])
-        diffusion_loss, info = self.planner.world_model.loss(future, first, tasks, components)
+        low_res = low_res_condition(future, cfg.cascade_resolutions[cfg.cascade_stage - 1]) if cfg.is_super_resolution else None
+        diffusion_loss, info = self.planner.world_model.loss(future, first, tasks, components, goals=goals, low_res=low_res)
 
-        states = self._require(batch, OBS_STATE)
+        states = self._require(batch, OBS_STATE)[:, :k1]
         actions = self._require(batch, ACTION)
         idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"))
         loss = diffusion_loss + cfg.idm_loss_weight * idm_loss
@@ -99,12 +118,22 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if not torch.isfinite(state).all():
             raise ValueError(f"{OBS_STATE} has non-finite values (NaN or inf): {state.tolist()}")
         tasks, components = self._tasks_and_components(batch, image.shape[0])
+        frame = prepare_frames(image, cfg.image_size)
+        sampling = dict(generator=generator, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance)
         actions, video = self.planner.plan(
-            prepare_frames(image, cfg.image_size), state, tasks, components,
+            frame, state, tasks, components,
             num_actions=cfg.replan_every, num_frames=cfg.plan_frames,
             num_inference_steps=cfg.num_inference_steps, guidance_scale=cfg.guidance_scale,
-            generator=generator, noise=noise, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance,
+            noise=noise, **sampling, **self._plan_conditions(batch),
         )
+        for stage in self.super_resolution_stages():  # the cascade: refine the plan stage by stage
+            scfg = stage.config
+            stage.to(image.device)
+            frame = prepare_frames(image, scfg.image_size)
+            video = refine_plan(stage.planner.world_model, video, frame, tasks, components, scfg.num_inference_steps,
+                                scfg.guidance_scale, **sampling, **stage._plan_conditions(batch))
+            if cfg.cascade_actions_from == "last":
+                actions = stage.planner.actions_from_plan(frame, video, state, cfg.replan_every)
         if cfg.save_predicted_video:
             self.last_predicted_latents = video  # (B, C, T, H, W); lerobot-eval concatenates on dim 2
         return actions
@@ -140,6 +169,55 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if tuple(chw) != expected:
             raise ValueError(f"{key} has frames of shape {tuple(chw)}; this policy was configured for {expected} (C, H, W).")
 
+    # ---- multimodal goals and the cascade ----------------------------------------------------------------
+    def _goal_inputs(self, batch: dict, required: bool = False) -> dict[str, Tensor] | None:
+        """{modality: (B, 3, S, S) in [-1, 1]} for the configured goal modalities, or None without a goal image."""
+        cfg = self.config
+        if not cfg.goal_modalities:
+            return None
+        goal = batch.get(GOAL_IMAGE_KEY)
+        if goal is None:  # called without the pre-processor: the same lookup as its step
+            goal = find_goal_image(batch, cfg.camera_key, cfg.goal_image_key, cfg.plan_frames, cfg.goal_from_last_frame)
+        if goal is None:
+            if required:
+                raise KeyError(
+                    f"goal_modalities={cfg.goal_modalities} need a goal image in training: the episode's last frame "
+                    f"({cfg.camera_key} with {cfg.plan_frames + 2} frames) or {cfg.goal_image_key!r}."
+                )
+            return None
+        goals = {}
+        if "goal_image" in cfg.goal_modalities:
+            goals["goal_image"] = prepare_frames(goal, cfg.image_size)
+        if "goal_sketch" in cfg.goal_modalities:
+            sketch = batch.get(GOAL_SKETCH_KEY)
+            if sketch is None:
+                sketch = goal_sketch(goal, cfg.sketch_canny_low, cfg.sketch_canny_high)
+            goals["goal_sketch"] = sketch_to_encoder_input(prepare_frames(sketch.to(goal.device), cfg.image_size))
+        return goals
+
+    def _plan_conditions(self, batch: dict) -> dict:
+        """The components composed at inference (`plan_with`): language and the goals the batch brings."""
+        plan_with = self.config.plan_with
+        goals = self._goal_inputs(batch)
+        goals = {m: g for m, g in goals.items() if m in plan_with} if goals else None
+        use_language = "language" in plan_with or not goals  # no goal image: language, as without goals
+        return {"goals": goals or None, "use_language": use_language}
+
+    def super_resolution_stages(self) -> list["RoboDreamerPolicy"]:
+        """The stage 1, 2, ... policies of `super_resolution_paths`, loaded on first use and checked."""
+        if self._super_resolution is None:
+            cfg = self.config
+            stages = []
+            for path in cfg.super_resolution_paths:
+                try:
+                    stage = RoboDreamerPolicy.from_pretrained(path)
+                except (OSError, FileNotFoundError) as err:
+                    raise OSError(f"Could not load the super-resolution stage {path!r}: expected a pretrained_model folder.") from err
+                stages.append(stage.eval())
+            check_stage_chain(cfg.image_size, cfg.plan_frames, cfg.frame_stride, [s.config for s in stages])
+            self._super_resolution = stages
+        return self._super_resolution
+
     def _tasks_and_components(self, batch: dict, batch_size: int) -> tuple[list[str], list[list[str]]]:
         tasks = batch.get("task")
         if tasks is None:
@@ -167,10 +245,21 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         attention_heads=config.attention_heads,
         temporal_attention=config.temporal_attention,
         norm_groups=config.norm_groups,
+        extra_video_channels=3 if config.is_super_resolution else 0,
+        noise_level_conditioning=config.is_super_resolution,
     )
     text_encoder = make_text_encoder(
         config.text_encoder, config.cond_dim, config.text_encoder_path, config.text_vocab_size, config.text_max_tokens
     )
+    goal_encoder = None
+    if config.goal_modalities:
+        goal_encoder = make_goal_encoder(config.image_condition_encoder, config.goal_modalities, config.cond_dim,
+                                         config.image_size, config.image_condition_encoder_path,
+                                         config.image_condition_channels)
+    perceiver = None
+    if config.use_perceiver:
+        perceiver = PerceiverResampler(config.cond_dim, config.perceiver_latents, config.perceiver_layers,
+                                       config.attention_heads)
     world_model = VideoWorldModel(
         unet_config,
         text_encoder,
@@ -182,6 +271,13 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         condition_dropout_prob=config.condition_dropout_prob,
         diffuse_residual=config.diffuse_residual,
         ema_decay=config.ema_decay,
+        goal_encoder=goal_encoder,
+        perceiver=perceiver,
+        goal_modalities=config.goal_modalities,
+        goal_condition_prob=config.goal_condition_prob,
+        goal_only_prob=config.goal_only_prob,
+        low_res_noise_aug_max=config.low_res_noise_aug_max,
+        low_res_noise_aug_sample=config.low_res_noise_aug_sample,
     )
     inverse_dynamics = InverseDynamicsModel(
         state_dim=config.robot_state_feature.shape[0],

@@ -151,3 +151,166 @@ def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="image input feature"):
         RoboDreamerPolicy(RoboDreamerConfig(device="cpu", input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (4,))},
                                             output_features={ACTION: PolicyFeature(FeatureType.ACTION, (4,))}))
+
+
+# ---- multimodal goals (paper section 4.3) ---------------------------------------------------------------
+GOALS = ("goal_image", "goal_sketch")
+
+
+def goal_policy(**overrides) -> RoboDreamerPolicy:
+    return make_policy(goal_modalities=GOALS, use_perceiver=True, perceiver_latents=4, perceiver_layers=1,
+                       image_condition_channels=(8, 8), **overrides)
+
+
+def goal_training_batch(policy, batch=2):
+    """The camera and state with one more entry, the episode's last frame (what the clamped offset loads)."""
+    b = training_batch(policy, batch)
+    k = policy.config.plan_frames
+    b[CAMERA] = torch.rand(batch, k + 2, 3, 48, 48)
+    b[OBS_STATE] = torch.rand(batch, k + 2, 4)
+    return b
+
+
+def test_goal_modalities_add_one_clamped_delta_index_and_defaults_do_not():
+    assert make_policy().config.observation_delta_indices == [0, 3, 6]
+    cfg = goal_policy().config
+    assert cfg.observation_delta_indices == [0, 3, 6, cfg.goal_frame_offset]
+    features = {CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 48, 48)), OBS_STATE: PolicyFeature(FeatureType.STATE, (4,)),
+                "observation.goal_image": PolicyFeature(FeatureType.VISUAL, (3, 48, 48))}
+    from_feature = goal_policy(goal_image_source="feature", input_features=features).config
+    assert from_feature.observation_delta_indices == [0, 3, 6]  # a dataset-time goal feature needs no offset
+    assert from_feature.camera_key == CAMERA  # the goal image is never taken for the camera
+
+
+def test_the_clamped_offset_loads_the_episodes_last_frame_from_a_lerobot_dataset(synthetic_dataset):
+    """LeRobot 0.6.1 clamps out-of-episode indices to the episode's last frame (and flags them as padding)."""
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+
+    cfg = goal_policy().config
+    meta = LeRobotDatasetMetadata("local/synthetic", root=synthetic_dataset)
+    dataset = LeRobotDataset("local/synthetic", root=synthetic_dataset,
+                             delta_timestamps=resolve_delta_timestamps(cfg, meta), episodes=[1])
+    plain = LeRobotDataset("local/synthetic", root=synthetic_dataset, episodes=[1])
+    item = dataset[2]
+    assert item[CAMERA].shape[0] == cfg.plan_frames + 2
+    torch.testing.assert_close(item[CAMERA][-1], plain[len(plain) - 1][CAMERA])  # the episode's final frame
+    assert item[f"{CAMERA}_is_pad"].tolist() == [False, False, False, True]
+    torch.testing.assert_close(item[OBS_STATE][-1], plain[len(plain) - 1][OBS_STATE])
+
+
+def test_goal_steps_give_the_last_frame_and_its_exact_canny_sketch():
+    import cv2
+    import numpy as np
+
+    policy = goal_policy(sketch_canny_low=50, sketch_canny_high=150)
+    pre, _ = make_robodreamer_pre_post_processors(policy.config)
+    batch = goal_training_batch(policy)
+    batch[CAMERA] = (batch[CAMERA] * 255).round() / 255  # frames decoded from uint8, as a dataset gives them
+    out = pre(batch)
+    goal = out["robodreamer_goal_image"]
+    torch.testing.assert_close(goal, batch[CAMERA][:, -1])
+    for b in range(2):
+        rgb = (goal[b].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+        assert np.array_equal((out["robodreamer_goal_sketch"][b, 0].numpy() * 255).astype(np.uint8), cv2.Canny(rgb, 50, 150))
+    # inference: an explicit goal image (our key, or lerobot-eval's name for an env camera "goal_image")
+    for key in ("observation.goal_image", "observation.images.goal_image"):
+        obs = {**observation(), key: torch.rand(2, 3, 40, 40)}
+        torch.testing.assert_close(pre(obs)["robodreamer_goal_image"], obs[key])
+    assert "robodreamer_goal_image" not in pre(observation())  # no goal image: nothing added
+    # the default pipeline has no goal steps at all
+    default_pre, _ = make_robodreamer_pre_post_processors(make_policy().config)
+    assert not any("Goal" in type(s).__name__ for s in default_pre.steps)
+
+
+def test_goal_steps_round_trip_through_a_saved_pipeline(tmp_path):
+    from lerobot.processor import PolicyProcessorPipeline
+
+    policy = goal_policy()
+    pre, _ = make_robodreamer_pre_post_processors(policy.config)
+    pre.save_pretrained(tmp_path)
+    loaded = PolicyProcessorPipeline.from_pretrained(tmp_path, config_filename="policy_preprocessor.json")
+    names = [type(s).__name__ for s in loaded.steps]
+    assert "GoalImageProcessorStep" in names and "GoalSketchProcessorStep" in names
+    obs = {**observation(), "observation.goal_image": torch.rand(2, 3, 48, 48)}
+    torch.testing.assert_close(loaded(obs)["robodreamer_goal_sketch"], pre(obs)["robodreamer_goal_sketch"])
+
+
+def test_goal_policy_trains_and_plans_with_and_without_a_goal_image(monkeypatch):
+    policy = goal_policy()
+    pre, _ = make_robodreamer_pre_post_processors(policy.config)
+    loss, info = policy(pre(goal_training_batch(policy)))
+    loss.backward()
+    assert torch.isfinite(loss) and "goal_conditions_per_sample" in info
+    with pytest.raises(ValueError, match=r"\(B, 4, C, H, W\).*goal image"):
+        policy(training_batch(policy))  # the goal frame is missing
+    wm = policy.planner.world_model
+    seen = []
+    sample = wm.sample
+    monkeypatch.setattr(wm, "sample", lambda *a, **kw: (seen.append((sorted(kw["goals"] or {}), kw["use_language"])),
+                                                         sample(*a, **kw))[1])
+    obs = observation()
+    goal_obs = {**obs, "observation.goal_image": torch.rand(2, 3, 48, 48)}
+    assert policy.predict_action_chunk(pre(obs)).shape == (2, 5, 4)
+    assert policy.predict_action_chunk(pre(goal_obs)).shape == (2, 5, 4)
+    policy.config.plan_with = ("goal_image",)  # image only
+    assert policy.predict_action_chunk(pre(goal_obs)).shape == (2, 5, 4)
+    policy.config.plan_with = ("language", "goal_sketch")
+    assert policy.predict_action_chunk(pre(goal_obs)).shape == (2, 5, 4)
+    assert seen == [([], True), (["goal_image", "goal_sketch"], True), (["goal_image"], False), (["goal_sketch"], True)]
+
+
+def test_a_goal_image_is_ignored_by_a_policy_without_goal_modalities():
+    policy = make_policy()
+    obs = observation()
+    a = policy.predict_action_chunk(obs, generator=torch.Generator().manual_seed(0))
+    b = policy.predict_action_chunk({**obs, "observation.goal_image": torch.rand(2, 3, 48, 48)},
+                                    generator=torch.Generator().manual_seed(0))
+    assert torch.equal(a, b)
+
+
+# ---- the super-resolution cascade -------------------------------------------------------------------------
+def test_a_super_resolution_checkpoint_combines_with_a_base_checkpoint(tmp_path):
+    stage = make_policy(image_size=32, cascade_resolutions=(16, 32), cascade_stage=1)
+    loss, _ = stage(training_batch(stage))  # trained like any policy, at 32x32 from 16x16 inputs
+    loss.backward()
+    assert torch.isfinite(loss)
+    stage.save_pretrained(tmp_path / "stage1")
+    base = make_policy(save_predicted_video=True, super_resolution_paths=(str(tmp_path / "stage1"),))
+    assert not any("stage" in k for k in base.state_dict()) and len(base.state_dict()) == len(make_policy().state_dict())
+    actions = base.select_action(observation())
+    assert actions.shape == (2, 4) and torch.isfinite(actions).all()
+    assert base.last_predicted_latents.shape == (2, 3, 2, 32, 32)  # the stage-2 plan
+    base.save_pretrained(tmp_path / "base")  # the base checkpoint stays a base checkpoint
+    reloaded = RoboDreamerPolicy.from_pretrained(tmp_path / "base")
+    assert reloaded.config.super_resolution_paths == (str(tmp_path / "stage1"),)
+    assert reloaded.predict_action_chunk(observation()).shape == (2, 5, 4)
+    wrong = make_policy(image_size=32, super_resolution_paths=(str(tmp_path / "stage1"),))
+    with pytest.raises(ValueError, match="upsampled from 16x16"):
+        wrong.select_action(observation())
+
+
+def test_paper_extension_config_errors_name_the_field():
+    with pytest.raises(ValueError, match="goal_modalities"):
+        RoboDreamerConfig(device="cpu", goal_modalities=("depth",))
+    with pytest.raises(ValueError, match="image_condition_encoder_path"):
+        RoboDreamerConfig(device="cpu", goal_modalities=("goal_image",), image_condition_encoder="vae")
+    with pytest.raises(ValueError, match="set image_size=64"):
+        RoboDreamerConfig(device="cpu", cascade_resolutions=(32, 64), cascade_stage=1)
+    with pytest.raises(ValueError, match="cascade_stage=1 needs cascade_resolutions"):
+        RoboDreamerConfig(device="cpu", cascade_stage=1)
+    with pytest.raises(ValueError, match="plan_with"):
+        RoboDreamerConfig(device="cpu", plan_with=())
+
+
+def test_string_tuple_overrides_of_a_saved_config_parse_like_on_the_training_cli(tmp_path):
+    """lerobot-eval decodes overrides of a saved config in draccus' JSON mode: `[a,b]` must still be a list."""
+    from lerobot.configs.policies import PreTrainedConfig
+
+    make_policy().config.save_pretrained(tmp_path)
+    cfg = PreTrainedConfig.from_pretrained(tmp_path, cli_overrides=[
+        "--goal_modalities=[goal_image,goal_sketch]", "--plan_with=[language]", "--super_resolution_paths=[/a/b,/c/d]"])
+    assert cfg.goal_modalities == GOALS and cfg.plan_with == ("language",)
+    assert cfg.super_resolution_paths == ("/a/b", "/c/d")
+    quoted = PreTrainedConfig.from_pretrained(tmp_path, cli_overrides=['--goal_modalities=["goal_image"]'])
+    assert quoted.goal_modalities == ("goal_image",)
