@@ -61,11 +61,12 @@ def synthetic_dataset(tmp_path_factory) -> Path:
 TRAIN_STEPS = 3
 
 
-def lerobot_train(dataset_root: Path, output_dir: Path, *extra: str) -> subprocess.CompletedProcess:
+def lerobot_train(dataset_root: Path, output_dir: Path, *extra: str, repo_id: str = "local/synthetic") -> subprocess.CompletedProcess:
+    """Run LeRobot's own `lerobot-train` CLI on a local dataset with a small RoboDreamer, in a subprocess."""
     exe = Path(sys.executable).with_name("lerobot-train")
     cmd = [
         str(exe), "--policy.type=robodreamer", "--policy.device=cpu", "--policy.push_to_hub=false",
-        "--dataset.repo_id=local/synthetic", f"--dataset.root={dataset_root}", "--dataset.video_backend=pyav",
+        f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", "--dataset.video_backend=pyav",
         f"--output_dir={output_dir}", f"--steps={TRAIN_STEPS}", "--batch_size=2", f"--save_freq={TRAIN_STEPS}",
         "--log_freq=1", "--num_workers=0", "--wandb.enable=false",
         # a small network keeps the subprocess fast; the defaults are exercised by the unit tests
@@ -74,6 +75,11 @@ def lerobot_train(dataset_root: Path, output_dir: Path, *extra: str) -> subproce
     ]
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+
+
+@pytest.fixture(scope="session")
+def run_lerobot_train():
+    return lerobot_train
 
 
 @pytest.fixture(scope="session")
