@@ -28,6 +28,7 @@ from collections import deque
 import numpy as np
 import torch
 import torch.nn.functional as F
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
@@ -43,6 +44,7 @@ from lerobot_robodreamer.video_unet import VideoUNetConfig
 from lerobot_robodreamer.world_model import VideoWorldModel
 
 from .configuration_robodreamer import RoboDreamerConfig
+from .model_card import robodreamer_model_card
 from .processor_robodreamer import COMPONENTS_KEY, GOAL_IMAGE_KEY, GOAL_SKETCH_KEY, find_goal_image
 
 PREDICTED_VIDEO_MIN_SIZE = 128  # imagined plans are upscaled (nearest) to at least this for viewing
@@ -148,6 +150,10 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             self._action_queue.extend(chunk.transpose(0, 1))
         return self._action_queue.popleft()
 
+    def generate_model_card(self, *args, **kwargs):
+        """LeRobot's card template, with what RoboDreamer is and the paper link (see model_card.py)."""
+        return robodreamer_model_card(self, *args, **kwargs)
+
     def decode_predicted_latents(self, plans: Tensor) -> np.ndarray:
         """Imagined plans (B, C, T, H, W) in [-1, 1] -> the first environment's video (T, H', W', 3) uint8."""
         video = plans[0].transpose(0, 1).float()  # (T, C, H, W)
@@ -210,10 +216,14 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             stages = []
             for path in cfg.super_resolution_paths:
                 try:
-                    stage = RoboDreamerPolicy.from_pretrained(path)
+                    stage_cfg = PreTrainedConfig.from_pretrained(path)
                 except (OSError, FileNotFoundError) as err:
                     raise OSError(f"Could not load the super-resolution stage {path!r}: expected a pretrained_model folder.") from err
-                stages.append(stage.eval())
+                if not isinstance(stage_cfg, RoboDreamerConfig):
+                    raise ValueError(f"{path!r} holds a {type(stage_cfg).__name__}, not a RoboDreamer checkpoint.")
+                stage_cfg.device = cfg.device  # run where the base runs, whatever device the stage was trained on
+                # strict: a stage whose weights do not match its config must fail here, not plan from random weights
+                stages.append(RoboDreamerPolicy.from_pretrained(path, config=stage_cfg, strict=True).eval())
             check_stage_chain(cfg.image_size, cfg.plan_frames, cfg.frame_stride, [s.config for s in stages])
             self._super_resolution = stages
         return self._super_resolution

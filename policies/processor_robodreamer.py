@@ -24,10 +24,9 @@ from typing import Any
 
 import torch
 from lerobot.configs import PipelineFeatureType, PolicyFeature
-from lerobot.processor import PolicyAction, PolicyProcessorPipeline
+from lerobot.processor import EnvTransition, PolicyAction, PolicyProcessorPipeline, TransitionKey
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 from lerobot.processor.pipeline import ComplementaryDataProcessorStep, ProcessorStep, ProcessorStepRegistry
-from lerobot.processor import EnvTransition, TransitionKey
 from torch import Tensor
 
 from lerobot_robodreamer.image_conditioning import as_image_batch, goal_sketch
