@@ -138,7 +138,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # Empty = no cascade (one model at image_size), the CPU default.
     cascade_resolutions: tuple[int, ...] = ()
     cascade_stage: int = 0
-    super_resolution_paths: tuple[str, ...] = ()  # on a base checkpoint: stage 1, 2, ... checkpoints run after it
+    # On a base checkpoint: the stage 1, 2, ... `pretrained_model` folders run after it at inference. Train
+    # every stage on the same dataset: the base's processors normalise state and actions for all of them.
+    super_resolution_paths: tuple[str, ...] = ()
     low_res_noise_aug_max: float = 0.25  # stage >= 1: training noise on the low-res input, fraction of the schedule
     low_res_noise_aug_sample: float = 0.1  # stage >= 1: the same at inference (Imagen's conditioning augmentation)
     cascade_actions_from: str = "last"  # inverse dynamics of the "last" stage on its plan, or of the "base"
