@@ -61,11 +61,12 @@ def synthetic_dataset(tmp_path_factory) -> Path:
 TRAIN_STEPS = 3
 
 
-def lerobot_train(dataset_root: Path, output_dir: Path, *extra: str, repo_id: str = "local/synthetic") -> subprocess.CompletedProcess:
+def lerobot_train(dataset_root: Path, output_dir: Path, *extra: str, repo_id: str = "local/synthetic",
+                  offline: bool = True) -> subprocess.CompletedProcess:
     """Run LeRobot's own `lerobot-train` CLI on a local dataset with a small RoboDreamer, in a subprocess."""
     exe = Path(sys.executable).with_name("lerobot-train")
     cmd = [
-        str(exe), "--policy.type=robodreamer", "--policy.device=cpu", "--policy.push_to_hub=false",
+        str(exe), "--policy.type=robodreamer", "--policy.device=cpu",
         f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset_root}", "--dataset.video_backend=pyav",
         f"--output_dir={output_dir}", f"--steps={TRAIN_STEPS}", "--batch_size=2", f"--save_freq={TRAIN_STEPS}",
         "--log_freq=1", "--num_workers=0", "--wandb.enable=false",
@@ -73,7 +74,9 @@ def lerobot_train(dataset_root: Path, output_dir: Path, *extra: str, repo_id: st
         "--policy.unet_channels=[8,16]", "--policy.attention_levels=[false,true]", "--policy.norm_groups=4",
         "--policy.num_inference_steps=2", *extra,
     ]
-    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    if not any(arg.startswith("--policy.push_to_hub") for arg in extra):
+        cmd.append("--policy.push_to_hub=false")
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"} if offline else dict(os.environ)
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
 
 
