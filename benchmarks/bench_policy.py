@@ -34,7 +34,10 @@ COMPONENTS = ["move red block", "near blue block"]
 def make_policy(**overrides) -> RoboDreamerPolicy:
     cfg = RoboDreamerConfig(
         device="cpu",
-        input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64)), OBS_STATE: PolicyFeature(FeatureType.STATE, (4,))},
+        input_features={
+            CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64)),
+            OBS_STATE: PolicyFeature(FeatureType.STATE, (4,)),
+        },
         output_features={ACTION: PolicyFeature(FeatureType.ACTION, (4,))},
         **overrides,
     )
@@ -76,15 +79,22 @@ def bench_training(policy: RoboDreamerPolicy, batch_size: int, repeats: int) -> 
         policy.update()
 
     times = timed(step, repeats)
-    return {"batch_size": batch_size, "step_s_median": statistics.median(times),
-            "samples_per_s": batch_size / statistics.median(times)}
+    return {
+        "batch_size": batch_size,
+        "step_s_median": statistics.median(times),
+        "samples_per_s": batch_size / statistics.median(times),
+    }
 
 
 def bench_plan(policy: RoboDreamerPolicy, repeats: int, batched: bool, steps: int) -> float:
     policy.config.batched_guidance = batched
     policy.config.num_inference_steps = steps
-    obs = {CAMERA: torch.rand(1, 3, 64, 64), OBS_STATE: torch.randn(1, 4), "task": [INSTRUCTION],
-           "robodreamer_components": [COMPONENTS]}
+    obs = {
+        CAMERA: torch.rand(1, 3, 64, 64),
+        OBS_STATE: torch.randn(1, 4),
+        "task": [INSTRUCTION],
+        "robodreamer_components": [COMPONENTS],
+    }
     policy.eval()
     times = timed(lambda: policy.predict_action_chunk(obs, generator=torch.Generator().manual_seed(0)), repeats)
     return 1000 * statistics.median(times)
@@ -112,11 +122,20 @@ def main() -> None:
     result = {
         "command": "python benchmarks/bench_policy.py " + f"--repeats {args.repeats} --threads {args.threads}",
         "machine": {"cpu_threads": args.threads, "platform": platform.platform(), "torch": torch.__version__},
-        "config": {"image_size": cfg.image_size, "plan_frames": cfg.plan_frames, "unet_channels": list(cfg.unet_channels),
-                   "num_inference_steps": default_steps, "components": len(COMPONENTS)},
+        "config": {
+            "image_size": cfg.image_size,
+            "plan_frames": cfg.plan_frames,
+            "unet_channels": list(cfg.unet_channels),
+            "num_inference_steps": default_steps,
+            "components": len(COMPONENTS),
+        },
         "parameters": {"total": n_params, "unet": n_unet},
         "training": training,
-        "plan_latency_ms": {"batched": batched, "sequential": sequential, "sequential_over_batched": sequential / batched},
+        "plan_latency_ms": {
+            "batched": batched,
+            "sequential": sequential,
+            "sequential_over_batched": sequential / batched,
+        },
         "plan_latency_ms_by_ddim_steps": sweep,
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
