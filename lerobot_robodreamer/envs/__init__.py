@@ -22,8 +22,10 @@ GYM_ID = "RoboDreamerTabletop-v0"
 _ENTRY_POINT = "lerobot_robodreamer.envs.env:RoboDreamerTabletopEnv"
 
 if GYM_ID not in gym.registry:
-    # max_episode_steps matches env.DEFAULT_EPISODE_LENGTH (not imported here: that would import mujoco)
-    gym.register(id=GYM_ID, entry_point=_ENTRY_POINT, max_episode_steps=80)
+    # No max_episode_steps: the env truncates itself at its `episode_length` (default 80), so a TimeLimit
+    # wrapper could only disagree with it. `gym.make("lerobot_robodreamer.envs:RoboDreamerTabletop-v0")`
+    # imports this module first.
+    gym.register(id=GYM_ID, entry_point=_ENTRY_POINT)
 
 
 def __getattr__(name: str):

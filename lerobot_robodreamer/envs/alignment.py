@@ -10,7 +10,7 @@ LAST frame (and against the FIRST frame for "picked" = lifted):
   left/right  horizontal offset in SIDE_BAND block sizes, inside a cone (small vertical offset)
   front/behind  vertical offset in DEPTH_BAND (front = lower in the image), inside a cone
   on          X above Y by about a block height, horizontally aligned
-  into bowl   X's centroid inside the bowl's bounding box
+  into bowl   X's centroid inside the bowl's bounding box (over the first and last frames)
   pick (from bowl)  X's bottom edge rose by >= LIFT_MIN block sizes since the first frame
 
 Offsets are measured in apparent block sizes, so the thresholds hold at 32 and 64 pixels.
@@ -159,14 +159,12 @@ def plan_alignment(video: np.ndarray, instruction: str | Instruction) -> dict:
         checks["object_found"] = checks["object_found"] and first is not None
         checks["lifted"] = bool(x is not None and first is not None and _lifted(first, x))
     elif ins.relation == "into bowl":
-        bowl = last["bowl"]
-        checks["bowl_found"] = bowl is not None
-        checks["in_bowl"] = bool(
-            x is not None
-            and bowl is not None
-            and bowl.bbox[0] - BOWL_MARGIN <= x.x <= bowl.bbox[2] + BOWL_MARGIN
-            and bowl.bbox[1] - BOWL_MARGIN <= x.y <= bowl.bbox[3] + BOWL_MARGIN
-        )
+        # The block in the bowl hides part of it: use the bowl's extent over the first and last frames.
+        boxes = [d["bowl"].bbox for d in (detect(video[0], ()), last) if d["bowl"] is not None]
+        checks["bowl_found"] = bool(boxes)
+        x0, y0 = (min(b[i] for b in boxes) - BOWL_MARGIN for i in (0, 1)) if boxes else (1.0, 1.0)
+        x1, y1 = (max(b[i] for b in boxes) + BOWL_MARGIN for i in (2, 3)) if boxes else (0.0, 0.0)
+        checks["in_bowl"] = bool(x is not None and x0 <= x.x <= x1 and y0 <= x.y <= y1)
     else:
         y = last[ins.ref]
         checks["reference_found"] = y is not None

@@ -300,7 +300,8 @@ class RoboDreamerTabletopEnv(gym.Env):
             relpos = np.zeros(3)
             mujoco.mju_rotVecQuat(relpos, d.xpos[o] - d.xpos[h], inv)
             # Held means between the fingers' inner faces, not touched by two fingertips from outside.
-            if abs(relpos[0]) <= FINGER_OPEN_GAP_HALF and abs(relpos[1]) <= BLOCK_HALF and abs(relpos[2]) <= FINGER_HALF[2]:
+            within = np.abs(relpos) <= (FINGER_OPEN_GAP_HALF, BLOCK_HALF, FINGER_HALF[2])
+            if within.all():
                 break
         else:
             return

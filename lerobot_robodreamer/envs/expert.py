@@ -2,20 +2,20 @@
 
 Carry verbs (pick, move, put, place): approach above X, descend, close until both fingers hold X,
 lift, travel at a safe height, lower onto the destination surface, open. Push: close the fingers
-into a paddle, descend behind X on the line to the destination, and push with position feedback on X.
+into a paddle and push X along the layout's axis-aligned legs (`layout.plan_push`), coming down
+behind X for each leg and following X's measured position.
 Each step it returns the env action (4,) for a proportional move towards the phase's waypoint,
 saturated at the env's ``max_displacement``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .layout import PUSHER_BACKOFF
-from .tasks import BLOCK_HALF
-from .world import BOWL_FLOOR
+from .world import BLOCK_HALF, BOWL_FLOOR
 
 HOVER_Z = 0.15  # empty-gripper travel height of the TCP (fingertips 3.5 cm above block tops)
 CARRY_Z = 0.19  # travel height with a block: its bottom ~11 cm above a stacked block
@@ -40,7 +40,6 @@ class ScriptedExpert:
     wait: int = 0
     retries: int = 0
     done: bool = False
-    _target: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         self.env = getattr(self.env, "unwrapped", self.env)

@@ -154,7 +154,7 @@ def build_mjcf(spec: WorldSpec, image_size: int = 64) -> str:
   <option timestep="{TIMESTEP}" gravity="0 0 -9.81"/>
   <visual>
     <global offwidth="{offscreen}" offheight="{offscreen}"/>
-    <quality shadowsize="1024" offsamples="4"/>
+    <quality shadowsize="512" offsamples="4"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
   </visual>
   <default><geom friction="0.9 0.005 0.0001"/></default>

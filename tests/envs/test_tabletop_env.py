@@ -123,10 +123,11 @@ def test_goal_image_is_the_experts_last_frame():
 
 
 def test_gym_make():
-    env = gym.make(GYM_ID, task=TEXT, image_size=32)
+    env = gym.make(f"lerobot_robodreamer.envs:{GYM_ID}", task=TEXT, image_size=32, episode_length=2)
     obs, info = env.reset(seed=0)
     assert obs["pixels"].shape == (32, 32, 3) and "is_success" in info
-    env.step(env.action_space.sample())
+    assert not env.step(env.action_space.sample())[3]
+    assert env.step(env.action_space.sample())[3]  # truncated by the env's own episode_length
     env.close()
 
 

@@ -90,8 +90,9 @@ def test_interrupted_run_resumes_to_the_clean_result(tmp_path, monkeypatch):
     assert ds.num_episodes == 5 and resumed_tasks == clean_tasks
     for key in clean:
         np.testing.assert_array_equal(resumed[key], clean[key])
+    clean_ds = LeRobotDataset(REPO, root=tmp_path / "clean")
     np.testing.assert_array_equal(np.asarray(ds[ds.num_frames - 1][OBS_IMAGE]),
-                                  np.asarray(LeRobotDataset(REPO, root=tmp_path / "clean")[ds.num_frames - 1][OBS_IMAGE]))
+                                  np.asarray(clean_ds[ds.num_frames - 1][OBS_IMAGE]))
     run(tmp_path / "resumed", *common, "--resume")  # complete: a no-op
 
 
