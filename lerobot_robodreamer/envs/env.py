@@ -254,14 +254,16 @@ class RoboDreamerTabletopEnv(gym.Env):
         return plan_push(self.instruction, self._initial, self.model.body_pos[self._bowl])
 
     def render_goal(self) -> np.ndarray:
-        """The final frame of the scripted expert run from this episode's seed and instruction."""
-        from .expert import run_expert
+        """The final frame of the scripted expert run from this episode's seed and instruction.
+
+        The expert backs off for a few steps after succeeding, so the goal is not hidden by the gripper.
+        """
+        from .expert import RETREAT_STEPS, record_expert
 
         clone = RoboDreamerTabletopEnv(task=self.instruction.text, **self._init_kwargs)
         try:
-            clone.reset(seed=self.episode_seed)
-            run_expert(clone)
-            return clone.render().copy()
+            obs, _ = clone.reset(seed=self.episode_seed)
+            return record_expert(clone, obs, retreat_steps=RETREAT_STEPS).observations[-1]["pixels"]
         finally:
             clone.close()
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .layout import PUSHER_BACKOFF
-from .world import BLOCK_HALF, BOWL_FLOOR
+from .world import BLOCK_HALF, BOWL_FLOOR, HOME_TCP
 
 HOVER_Z = 0.15  # empty-gripper travel height of the TCP (fingertips 3.5 cm above block tops)
 CARRY_Z = 0.19  # travel height with a block: its bottom ~11 cm above a stacked block
@@ -25,10 +25,12 @@ PUSH_CONTACT = 0.06  # TCP-to-block-centre distance along the push direction at 
 PUSH_STEP = 0.035  # block advance per step while pushing (m); smaller near the goal
 PUSH_DONE_TOL = 0.008  # stop pushing when X is this close to its destination
 PUSH_LOST = 0.035  # lateral TCP offset from the push line at which the expert re-approaches
+RETREAT_Z = 0.21  # after the task: up to here (above a two-block stack), then back towards home
 RELEASE_GAP = 0.006  # height of the carried block's bottom above the destination surface at release
 REACH_TOL = 0.003  # waypoint reached (m)
 GRASP_TIMEOUT = 5  # steps of closing without a grasp before re-approaching
 MAX_RETRIES = 3
+RETREAT_STEPS = 6  # demonstrations and goal images: steps of backing off after the first success
 
 
 @dataclass
@@ -127,7 +129,15 @@ class ScriptedExpert:
             if self.wait >= 2:
                 self.phase, self.done = "retreat", True
             return self._move(env.tcp, close=False)
-        return self._move(np.r_[env.tcp[:2], HOVER_Z], close=False)  # retreat
+        return self._retreat(close=False)
+
+    def _retreat(self, close: bool) -> np.ndarray:
+        """Straight up to RETREAT_Z (clear of stacks), then back towards the home pose behind the scene,
+        where the gripper hides nothing from the camera."""
+        tcp = self.env.tcp
+        if tcp[2] < RETREAT_Z - REACH_TOL:
+            return self._move(np.r_[tcp[:2], RETREAT_Z], close)
+        return self._move(np.r_[HOME_TCP[0], HOME_TCP[1], RETREAT_Z], close)
 
     def _surface_z(self) -> float:
         ins = self.env.instruction
@@ -144,9 +154,9 @@ class ScriptedExpert:
 
     def _act_push(self) -> np.ndarray:
         env, x = self.env, self._x()
-        if self.leg >= len(self.legs):
+        if self.leg >= len(self.legs) or self.phase == "retreat":
             self.phase, self.done = "retreat", True
-            return self._move(np.r_[env.tcp[:2], HOVER_Z], close=True)
+            return self._retreat(close=True)
         end = self.legs[self.leg]
         u = self.axes[self.leg]
         remaining = float(np.dot(end - x[:2], u))
@@ -170,15 +180,43 @@ class ScriptedExpert:
         return self._move(np.r_[x[:2] + u * (min(remaining, PUSH_STEP) - PUSH_CONTACT), PUSH_Z], close=True)
 
 
-def run_expert(env, max_steps: int | None = None) -> tuple[bool, int]:
-    """Run the expert on an env that was just reset until the episode ends. Returns (success, steps)."""
+@dataclass
+class ExpertEpisode:
+    """observations o_0..o_T (env observation dicts) and actions a_0..a_{T-1}; o_T is successful if any."""
+
+    observations: list[dict]
+    actions: list[np.ndarray]
+    success: bool
+
+
+def record_expert(env, first_obs: dict, retreat_steps: int = 0) -> ExpertEpisode:
+    """Run the expert from a just-reset env (whose reset returned `first_obs`) to the end of the episode.
+
+    With `retreat_steps`, it keeps acting for up to that many steps after the first success (the
+    gripper backs off the result, so the last frame shows it unoccluded) as long as the success holds;
+    a step that undoes it is dropped and ends the episode.
+    """
     base = getattr(env, "unwrapped", env)
     expert = ScriptedExpert(base)
-    limit = max_steps if max_steps is not None else base._max_episode_steps
-    success = False
-    for t in range(limit):
-        _, _, terminated, truncated, info = env.step(expert.act())
-        success = success or bool(info["is_success"])
-        if terminated or truncated:
-            return success, t + 1
-    return success, limit
+    observations, actions, first_success = [first_obs], [], None
+    for t in range(base._max_episode_steps):
+        action = expert.act()
+        obs, _, terminated, truncated, info = env.step(action)
+        if first_success is not None and not info["is_success"]:
+            break
+        observations.append(obs)
+        actions.append(action)
+        if info["is_success"]:
+            first_success = t if first_success is None else first_success
+            if t - first_success >= retreat_steps:
+                break
+        elif terminated or truncated:
+            break
+    return ExpertEpisode(observations, actions, first_success is not None)
+
+
+def run_expert(env, retreat_steps: int = 0) -> tuple[bool, int]:
+    """`record_expert` from the env's current (just reset) state. Returns (success, steps)."""
+    base = getattr(env, "unwrapped", env)
+    episode = record_expert(env, base._obs(), retreat_steps)
+    return episode.success, len(episode.actions)

@@ -4,9 +4,10 @@
         [--image-size 64] [--video/--no-video] [--resume] [--shard-size 25]
 
 Features: ``observation.image`` (P, P, 3; video or image), ``observation.state`` (4,), ``action`` (4,),
-the instruction as the task of every frame, fps 10, and ``meta/robodreamer_components.json``. Each
-episode ends with the terminal (successful) observation paired with a no-op action, so its video
-ends in the goal state. Only successful expert episodes are kept; failed attempts are retried with the
+the instruction as the task of every frame, fps 10, and ``meta/robodreamer_components.json``. After
+its first success the expert backs off for up to ``RETREAT_STEPS`` steps (while the success holds),
+and the episode ends with that successful observation paired with a no-op action, so its video ends in
+an unoccluded goal state. Only successful expert episodes are kept; failed attempts are retried with the
 next seed, counted, and reported (also in ``meta/robodreamer_demos.json``).
 
 Determinism: episode i gets instruction ``episode_instruction(instructions, i, seed)`` and reset seed
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -67,23 +69,25 @@ def dataset_features(image_size: int, video: bool) -> dict:
 
 def generate_episode(env, instruction: str, index: int, seed: int) -> tuple[list[dict], int]:
     """Expert frames of a successful episode (retrying fresh seeds) and the number of failed attempts."""
-    from .expert import ScriptedExpert
+    from .expert import RETREAT_STEPS, record_expert
 
     for attempt in range(MAX_ATTEMPTS):
         obs, _ = env.reset(seed=episode_seed(index, attempt, seed), options={"instruction": instruction})
-        expert, frames, success = ScriptedExpert(env), [], False
-        for _ in range(env._max_episode_steps):
-            action = expert.act()
-            frames.append({OBS_IMAGE: obs["pixels"], OBS_STATE: obs["agent_pos"], ACTION: action})
-            obs, _, terminated, truncated, info = env.step(action)
-            success = success or bool(info["is_success"])
-            if terminated or truncated:
-                break
-        if success:
-            hold = np.r_[0.0, 0.0, 0.0, frames[-1][ACTION][3]].astype(np.float32)  # no-op: keep the gripper
-            frames.append({OBS_IMAGE: obs["pixels"], OBS_STATE: obs["agent_pos"], ACTION: hold})
-            return frames, attempt
+        episode = record_expert(env, obs, retreat_steps=RETREAT_STEPS)
+        if episode.success:
+            hold = np.r_[0.0, 0.0, 0.0, episode.actions[-1][3]].astype(np.float32)  # no-op: keep the gripper
+            return [
+                {OBS_IMAGE: o["pixels"], OBS_STATE: o["agent_pos"], ACTION: a}
+                for o, a in zip(episode.observations, [*episode.actions, hold], strict=True)
+            ], attempt
     raise RuntimeError(f"The expert failed {MAX_ATTEMPTS} times on {instruction!r} (episode {index}).")
+
+
+def _write_json(path: Path, payload) -> None:
+    """Atomic (temp file + rename): a marker is either absent or complete, even after a hard kill."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def _plan(args: argparse.Namespace, instructions: list[str]) -> dict:
@@ -132,7 +136,7 @@ def _finish(out: Path, work: Path, shards: list[Path], plan: dict, failures: int
     tasks = [episode_instruction(plan["instructions"], i, plan["seed"]) for i in range(plan["episodes"])]
     write_components_file(final, tasks)
     record = {**plan, "expert_failed_attempts": failures, "demo_seed_base": DEMO_SEED_BASE}
-    (final / RECORD_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    _write_json(final / RECORD_FILE, record)
     for child in final.iterdir():  # same filesystem: renames, not copies
         target = out / child.name
         if target.exists():  # left by an interrupted earlier move
@@ -169,7 +173,7 @@ def make_demos(args: argparse.Namespace) -> Path:
             diff = sorted(k for k in plan if stored.get(k) != plan[k])
             raise ValueError(f"--resume arguments differ from the interrupted run in {diff}: stored {stored}.")
     work.mkdir(parents=True, exist_ok=True)
-    (work / "plan.json").write_text(json.dumps(plan, indent=2) + "\n")
+    _write_json(work / "plan.json", plan)
 
     bounds = [(s, min(s + args.shard_size, args.episodes)) for s in range(0, args.episodes, args.shard_size)]
     shards = [work / f"shard-{k:06d}" for k in range(len(bounds))]
@@ -186,7 +190,7 @@ def make_demos(args: argparse.Namespace) -> Path:
                 shutil.rmtree(shard)
             n_failed = _write_shard(env, shard, args, instructions, start, stop, bar, failures)
             failures += n_failed
-            marker.write_text(json.dumps({"episodes": [start, stop], "failures": n_failed}) + "\n")
+            _write_json(marker, {"episodes": [start, stop], "failures": n_failed})
     finally:
         bar.close()
         env.close()
