@@ -60,6 +60,9 @@ class RoboDreamerTabletopEnv(gym.Env):
         episode_length: steps before truncation (``_max_episode_steps``).
         terminate_on_success: end the episode at the first successful state.
         include_goal_image: add ``info["goal_image"]`` (the expert's final frame) on reset; costs a rollout.
+        goal_image_in_observation: also return the goal image as a second camera, ``pixels`` becoming
+            ``{"image": frame, "goal_image": goal}`` (what `lerobot-eval` turns into
+            ``observation.images.image`` / ``observation.images.goal_image``); computed once per reset.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -74,6 +77,7 @@ class RoboDreamerTabletopEnv(gym.Env):
         terminate_on_success: bool = True,
         include_goal_image: bool = False,
         render_mode: str = "rgb_array",
+        goal_image_in_observation: bool = False,
     ):
         super().__init__()
         if render_mode != "rgb_array":
@@ -92,14 +96,18 @@ class RoboDreamerTabletopEnv(gym.Env):
         self._max_episode_steps = int(episode_length)
         self.terminate_on_success = terminate_on_success
         self.include_goal_image = include_goal_image
+        self.goal_image_in_observation = goal_image_in_observation
+        self._goal_frame: np.ndarray | None = None
         self.render_mode = render_mode
         self._init_kwargs = dict(
             image_size=image_size, n_distractors=n_distractors, max_displacement=max_displacement,
             episode_length=episode_length, terminate_on_success=terminate_on_success,
         )  # fmt: skip
+        frame_space = gym.spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8)
         self.observation_space = gym.spaces.Dict(
             {
-                "pixels": gym.spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8),
+                "pixels": gym.spaces.Dict({"image": frame_space, "goal_image": frame_space})
+                if goal_image_in_observation else frame_space,
                 "agent_pos": gym.spaces.Box(-np.inf, np.inf, (STATE_DIM,), np.float32),
             }
         )
@@ -173,8 +181,10 @@ class RoboDreamerTabletopEnv(gym.Env):
         self._steps = 0
         self._frame = None
         info = {"is_success": bool(check_success(self.instruction, self.scene_state()))}
-        if self.include_goal_image or options.get("goal_image"):
-            info["goal_image"] = self.render_goal()
+        self._goal_frame = None
+        if self.include_goal_image or self.goal_image_in_observation or options.get("goal_image"):
+            self._goal_frame = self.render_goal()
+            info["goal_image"] = self._goal_frame
         return self._obs(), info
 
     def step(self, action):
@@ -278,8 +288,9 @@ class RoboDreamerTabletopEnv(gym.Env):
 
     def _obs(self) -> dict[str, np.ndarray]:
         tcp = self.data.site_xpos[self._tcp_site]
+        frame = self.render().copy()
         return {
-            "pixels": self.render().copy(),
+            "pixels": {"image": frame, "goal_image": self._goal_frame.copy()} if self.goal_image_in_observation else frame,
             "agent_pos": np.r_[tcp, self._opening()].astype(np.float32),
         }
 

@@ -21,7 +21,7 @@ import gymnasium as gym
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import _LazyAsyncVectorEnv, freeze_after_episode_end
-from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
 from .split import DEFAULT_SPLIT, resolve_task
 from .world import CONTROL_HZ
@@ -50,6 +50,10 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
     split_version: str = DEFAULT_SPLIT
     # Evaluate only the first N instructions of `task` (quick checks); None = all of them.
     max_instructions: int | None = None
+    # Give the policy the task's goal image (the expert's final frame from the same seed) as a second
+    # camera: observations become `observation.images.image` + `observation.images.goal_image`, so a
+    # policy trained on `observation.image` needs `--rename_map='{"observation.images.image": "observation.image"}'`.
+    goal_image: bool = False
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
@@ -65,7 +69,13 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
             raise ValueError(f"fps={self.fps} is not supported: the tabletop env runs at {CONTROL_HZ} Hz.")
         if self.max_instructions is not None and self.max_instructions < 1:
             raise ValueError(f"max_instructions={self.max_instructions} must be >= 1 (or None for all).")
-        self.features["pixels"] = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+        frame = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+        if self.goal_image:
+            self.features["pixels/image"] = frame
+            self.features["pixels/goal_image"] = frame
+            self.features_map.update({"pixels/image": f"{OBS_IMAGES}.image", "pixels/goal_image": f"{OBS_IMAGES}.goal_image"})
+        else:
+            self.features["pixels"] = frame
         self.instructions()  # fail at config time (CLI parsing) on an unknown split or instruction
 
     @property
@@ -75,6 +85,7 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
             "n_distractors": self.n_distractors,
             "max_displacement": self.max_displacement,
             "episode_length": self.episode_length,
+            "goal_image_in_observation": self.goal_image,
         }
 
     def instructions(self) -> list[str]:
