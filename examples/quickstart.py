@@ -72,7 +72,8 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=Path("outputs/quickstart"))
     parser.add_argument("--episodes", type=int, default=24, help="demonstrations to generate")
     parser.add_argument("--steps", type=int, default=300, help="lerobot-train steps")
-    parser.add_argument("--eval-episodes", type=int, default=2)
+    parser.add_argument("--eval-episodes", type=int, default=2, help="lerobot-eval episodes per instruction")
+    parser.add_argument("--eval-instructions", type=int, default=2, help="how many unseen instructions to evaluate")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     out = args.output.resolve()
@@ -102,7 +103,7 @@ def main() -> None:
     eval_dir = out / "eval"
     run([str(BIN / "lerobot-eval"), f"--policy.path={checkpoint}", "--policy.device=cpu",
          "--policy.save_predicted_video=true", "--env.type=robodreamer_tabletop", "--env.task=test_unseen",
-         f"--eval.n_episodes={args.eval_episodes}", f"--eval.batch_size={args.eval_episodes}",
+         f"--env.max_instructions={args.eval_instructions}", f"--eval.n_episodes={args.eval_episodes}", f"--eval.batch_size={args.eval_episodes}",
          f"--output_dir={eval_dir}", f"--seed={args.seed}"], out / "eval.log")
     info = json.loads((eval_dir / "eval_info.json").read_text())
     overall = info.get("overall", info.get("aggregated", {}))

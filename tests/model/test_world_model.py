@@ -77,15 +77,18 @@ def test_ema_tracks_the_weights_and_sampling_reads_it():
     with torch.no_grad():
         for p in model.denoiser.parameters():
             p.add_(1.0)
-    model.update_ema()
+    model.update_ema()  # warm-up: the first update uses decay min(0.5, 1/10)
     name, param = next(iter(model.denoiser.named_parameters()))
-    torch.testing.assert_close(model.ema.shadow(name), param - 0.5)
+    torch.testing.assert_close(model.ema.shadow(name), param - 0.1)
     first = torch.zeros(1, 3, 8, 8)
     args = (first, INSTRUCTIONS[:1], COMPONENTS[:1], 2, 2, 2.0)
     ema_plan = model.sample(*args, generator=torch.Generator().manual_seed(0), use_ema=True)
     raw_plan = model.sample(*args, generator=torch.Generator().manual_seed(0), use_ema=False)
     assert ema_plan.shape == (1, 3, 2, 8, 8)
     assert not torch.allclose(ema_plan, raw_plan)
+    for _ in range(30):
+        model.update_ema()
+    assert model.ema.current_decay() == 0.5  # warmed up: the configured decay
 
 
 def test_residual_target_round_trips():
