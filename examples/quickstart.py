@@ -107,7 +107,8 @@ def main() -> None:
          f"--output_dir={eval_dir}", f"--seed={args.seed}"], out / "eval.log")
     info = json.loads((eval_dir / "eval_info.json").read_text())
     overall = info.get("overall", info.get("aggregated", {}))
-    print(f"lerobot-eval on unseen instructions: {json.dumps(overall)[:300]}")
+    print(f"lerobot-eval on {args.eval_instructions} unseen instructions: pc_success={overall.get('pc_success')} "
+          f"over {overall.get('n_episodes')} episodes ({overall.get('eval_ep_s', 0):.0f} s per episode)")
     print(f"videos: {sorted(str(p.relative_to(out)) for p in eval_dir.rglob('*.mp4'))}")
     print(f"quick start finished in {(time.time() - start) / 60:.1f} min; everything is under {out}")
 
