@@ -13,10 +13,9 @@ export HF_HUB_OFFLINE ?= 1
 export MALLOC_MMAP_MAX_ ?= 0
 export MALLOC_TRIM_THRESHOLD_ ?= 68719476736
 export TOKENIZERS_PARALLELISM ?= false
-# OpenMP threads that spin while waiting make torch 10x slower whenever another busy thread shares the two
-# cores (the MuJoCo software renderer, a data-loader worker, a second process): measured 6.8 s vs 0.68 s
-# for one U-Net forward under load, and no loss when the machine is otherwise idle.
-export OMP_WAIT_POLICY ?= PASSIVE
+# OMP_WAIT_POLICY is left to the user: OpenMP's default spin-waiting is 1.5x faster for training on an idle
+# machine, but 10x slower when other busy processes share the two cores (then export OMP_WAIT_POLICY=PASSIVE).
+# Measured on this machine; see the README's benchmark notes.
 
 .PHONY: install test demo bench clean
 
