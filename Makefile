@@ -15,7 +15,7 @@ export MALLOC_TRIM_THRESHOLD_ ?= 68719476736
 export TOKENIZERS_PARALLELISM ?= false
 # OMP_WAIT_POLICY is left to the user: OpenMP's default spin-waiting is 1.5x faster for training on an idle
 # machine, but 10x slower when other busy processes share the two cores (then export OMP_WAIT_POLICY=PASSIVE).
-# Measured on this machine; see the README's benchmark notes.
+# See the README's benchmark notes (OMP_WAIT_POLICY=PASSIVE make bench vs make bench).
 
 .PHONY: install test demo bench clean
 

@@ -36,7 +36,6 @@ from torch import Tensor
 from lerobot_robodreamer.cascade import check_stage_chain, low_res_condition, refine_plan
 from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encoder, sketch_to_encoder_input
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
-from lerobot_robodreamer.language import parse_instruction
 from lerobot_robodreamer.perceiver import PerceiverResampler
 from lerobot_robodreamer.planner import RoboDreamerPlanner, prepare_frames
 from lerobot_robodreamer.text_encoding import make_text_encoder
@@ -45,7 +44,7 @@ from lerobot_robodreamer.world_model import VideoWorldModel
 
 from .configuration_robodreamer import RoboDreamerConfig
 from .model_card import robodreamer_model_card
-from .processor_robodreamer import COMPONENTS_KEY, GOAL_IMAGE_KEY, GOAL_SKETCH_KEY, find_goal_image
+from .processor_robodreamer import COMPONENTS_KEY, GOAL_IMAGE_KEY, GOAL_SKETCH_KEY, find_goal_image, parse_cached
 
 PREDICTED_VIDEO_MIN_SIZE = 128  # imagined plans are upscaled (nearest) to at least this for viewing
 
@@ -240,7 +239,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 raise ValueError(f"task[{i}] is empty: RoboDreamer needs a non-empty instruction per sample. Got {t!r}.")
         components = batch.get(COMPONENTS_KEY)
         if components is None:  # called without the pre-processor: parse here, same parser
-            components = [parse_instruction(t) for t in tasks]
+            components = [parse_cached(t) for t in tasks]
         return tasks, [list(c) for c in components]
 
 

@@ -113,7 +113,8 @@ class GoalSketchProcessorStep(ComplementaryDataProcessorStep):
 
 
 @lru_cache(maxsize=65_536)
-def _parse_cached(task: str) -> tuple[str, ...]:
+def parse_cached(task: str) -> tuple[str, ...]:
+    """The parser's components of one task string, memoised (tasks repeat every batch and every plan)."""
     return tuple(parse_instruction(task))
 
 
@@ -131,7 +132,7 @@ class ParseTaskProcessorStep(ComplementaryDataProcessorStep):
         components = []
         for i, text in enumerate(tasks):
             try:
-                components.append(list(_parse_cached(text)))
+                components.append(list(parse_cached(text)))
             except (ValueError, TypeError) as err:
                 raise ValueError(f"task[{i}]={text!r} cannot be parsed into components: {err}") from err
         return {**complementary_data, COMPONENTS_KEY: components}

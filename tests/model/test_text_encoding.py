@@ -64,25 +64,24 @@ def write_word_tokenizer(path):
     BertTokenizerFast(vocab_file=str(path / "vocab.txt")).save_pretrained(path)
 
 
-def write_tiny_t5_encoder(path):
-    from transformers import T5Config, T5EncoderModel
+def _write_tiny_t5(path, model_class_name: str):
+    import transformers
+    from transformers import T5Config
 
     write_word_tokenizer(path)
     config = T5Config(vocab_size=len(VOCAB), d_model=8, d_kv=4, d_ff=16, num_layers=1, num_heads=2,
                       decoder_start_token_id=0)
     torch.manual_seed(0)
-    T5EncoderModel(config).save_pretrained(path)
+    getattr(transformers, model_class_name)(config).save_pretrained(path)
+
+
+def write_tiny_t5_encoder(path):
+    _write_tiny_t5(path, "T5EncoderModel")
 
 
 def write_tiny_t5_full(path):
     """A full encoder-decoder T5 checkpoint: only its encoder must be loaded."""
-    from transformers import T5Config, T5Model
-
-    write_word_tokenizer(path)
-    config = T5Config(vocab_size=len(VOCAB), d_model=8, d_kv=4, d_ff=16, num_layers=1, num_heads=2,
-                      decoder_start_token_id=0)
-    torch.manual_seed(0)
-    T5Model(config).save_pretrained(path)
+    _write_tiny_t5(path, "T5Model")
 
 
 def write_tiny_clip_text(path):
