@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
 
+from lerobot_robodreamer.image_backbones import IMAGE_BACKBONES
+
 GOAL_MODALITIES = ("goal_image", "goal_sketch")
 GOAL_IMAGE_SOURCES = ("episode_last_frame", "feature")
 # Where a goal image may come from at inference, first match wins: the configured key (a dataset feature
@@ -149,6 +151,7 @@ class RoboDreamerConfig(PreTrainedConfig):
     idm_hidden_dim: int = 256
     idm_loss_weight: float = 1.0
     idm_pretrained_path: str | None = None  # optional local torchvision ResNet-18 state dict
+    idm_backbone: str = "resnet18"  # the paper's; "small_cnn" (~0.6 M parameters) for small CPU checkpoints
 
     # Closed-loop control
     replan_every: int = 4  # actions executed from one plan before re-planning (<= plan_frames * frame_stride)
@@ -196,6 +199,8 @@ class RoboDreamerConfig(PreTrainedConfig):
                 f"replan_every must be in [1, plan_frames * frame_stride = {self.plan_frames * self.frame_stride}]. "
                 f"Got {self.replan_every=}."
             )
+        if self.idm_backbone not in IMAGE_BACKBONES:
+            raise ValueError(f"idm_backbone must be one of {IMAGE_BACKBONES}. Got {self.idm_backbone=}.")
         if self.prediction_type not in ("v_prediction", "epsilon", "sample"):
             raise ValueError(f"prediction_type must be v_prediction, epsilon or sample. Got {self.prediction_type=}.")
         self._validate_paper_extensions()

@@ -294,5 +294,6 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         actions_per_pair=config.frame_stride,
         hidden_dim=config.idm_hidden_dim,
         pretrained_path=config.idm_pretrained_path,
+        backbone=config.idm_backbone,
     )
     return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride)

@@ -1,19 +1,35 @@
+import pytest
 import torch
 
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
 from lerobot_robodreamer.planner import prepare_frames
 
 
-def test_shapes():
-    idm = InverseDynamicsModel(state_dim=4, action_dim=3, actions_per_pair=5)
+@pytest.mark.parametrize("backbone", ["resnet18", "small_cnn"])
+def test_shapes(backbone):
+    idm = InverseDynamicsModel(state_dim=4, action_dim=3, actions_per_pair=5, backbone=backbone)
     out = idm(torch.randn(2, 3, 32, 32), torch.randn(2, 3, 32, 32), torch.randn(2, 4))
     assert out.shape == (2, 5, 3)
 
 
-def test_learns_the_displacement_between_two_frames():
+def test_small_cnn_is_small():
+    """The point of small_cnn: a checkpoint that fits in a git repository."""
+    params = lambda m: sum(p.numel() for p in m.parameters())
+    small = InverseDynamicsModel(state_dim=4, action_dim=4, actions_per_pair=4, backbone="small_cnn")
+    large = InverseDynamicsModel(state_dim=4, action_dim=4, actions_per_pair=4)
+    assert params(small) < 0.1 * params(large)
+
+
+def test_unknown_backbone_is_named_in_the_error():
+    with pytest.raises(ValueError, match="'vit'.*resnet18"):
+        InverseDynamicsModel(state_dim=4, action_dim=4, actions_per_pair=4, backbone="vit")
+
+
+@pytest.mark.parametrize("backbone", ["resnet18", "small_cnn"])
+def test_learns_the_displacement_between_two_frames(backbone):
     """Frames show a bright dot that moves by the action; the model must read the motion off the pixels."""
     torch.manual_seed(0)
-    idm = InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, hidden_dim=64)
+    idm = InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, hidden_dim=64, backbone=backbone)
     opt = torch.optim.Adam(idm.parameters(), lr=1e-3)
 
     def batch(n, seed):
