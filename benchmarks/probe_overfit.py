@@ -29,6 +29,7 @@ def main() -> None:
     parser.add_argument("--data", required=True, help="a robodreamer-make-demos dataset root")
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--lr", type=float, default=3e-4)
     args = parser.parse_args()
     torch.manual_seed(args.seed)
     stride_s = 4 / 10  # frame_stride 4 at the tabletop's 10 Hz
@@ -40,7 +41,7 @@ def main() -> None:
     tasks = [it["task"] for it in items]
     components = [parse_instruction(t) for t in tasks]
     model = VideoWorldModel(VideoUNetConfig(), make_text_encoder("hashed", 64, None, 4096, 16))
-    opt = torch.optim.AdamW(model.denoiser.parameters(), lr=3e-4)
+    opt = torch.optim.AdamW(model.denoiser.parameters(), lr=args.lr)
     start, losses = time.time(), []
     for _ in range(args.steps):
         loss, _ = model.loss(future, first, tasks, components)
@@ -49,7 +50,7 @@ def main() -> None:
         torch.nn.utils.clip_grad_norm_(model.denoiser.parameters(), 1.0)
         opt.step()
         losses.append(loss.item())
-    result = {"steps": args.steps, "train_s": time.time() - start, "final_loss": sum(losses[-20:]) / 20,
+    result = {"steps": args.steps, "lr": args.lr, "train_s": time.time() - start, "final_loss": sum(losses[-20:]) / 20,
               "no_change_plan_error": (future - first[:, :, None]).abs().mean().item(), "plan_error_by_guidance": {}}
     for w in (1.0, 3.0):
         plan = model.sample(first, tasks, components, 4, 20, w, generator=torch.Generator().manual_seed(0), use_ema=False)

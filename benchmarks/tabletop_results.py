@@ -1,0 +1,321 @@
+"""The tabletop results: RoboDreamer vs its baselines on the compositional split, through lerobot-eval.
+
+    python benchmarks/tabletop_results.py demos  --recipe cpu       # scripted-expert demonstrations
+    python benchmarks/tabletop_results.py train  --recipe cpu --method robodreamer [--seed 0]
+    python benchmarks/tabletop_results.py eval   --recipe cpu --row a_robodreamer [--seed 0]
+    python benchmarks/tabletop_results.py align  --recipe cpu --row a_robodreamer [--seed 0]
+    python benchmarks/tabletop_results.py report --recipe cpu
+
+A recipe (`benchmarks/recipes/<name>.json`) holds everything that decides a number: the demonstrations,
+the lerobot-train flags of each method, the rows of the table (a method plus lerobot-eval flags, e.g.
+which components to compose) and the evaluation sets. Every command this script runs is written to
+`<out>/commands.log`; every result lands as JSON under `<out>` (default outputs/results/<recipe>), and
+`report` gathers them into benchmarks/results/tabletop_<recipe>.json with 95 % Wilson intervals.
+
+Rows (d) and (e) evaluate the checkpoint of (a): one model trained with the multimodal objective (eq. 7)
+composes language only, language + goal image, or language + goal sketch at inference (`plan_with`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+GOAL_RENAME = '--rename_map={"observation.images.image": "observation.image"}'
+
+
+def load_recipe(name: str) -> dict:
+    path = Path(name) if name.endswith(".json") else REPO / "benchmarks" / "recipes" / f"{name}.json"
+    if not path.is_file():
+        raise SystemExit(f"recipe {name!r}: no file {path}")
+    return json.loads(path.read_text())
+
+
+def run(cmd: list[str], out: Path, log: Path) -> None:
+    with (out / "commands.log").open("a") as f:
+        f.write(shlex.join(cmd) + "\n")
+    print("$", shlex.join(cmd), flush=True)
+    start = time.time()
+    with log.open("w") as f:
+        proc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    if proc.returncode:
+        raise SystemExit(f"failed ({proc.returncode}) after {time.time() - start:.0f} s; log: {log}\n" + log.read_text()[-3000:])
+    print(f"  done in {time.time() - start:.0f} s (log: {log})", flush=True)
+
+
+def checkpoint_dir(out: Path, method: str, seed: int) -> Path:
+    return out / "train" / f"{method}_s{seed}" / "checkpoints" / "last" / "pretrained_model"
+
+
+def eval_instructions(recipe: dict, split: str) -> list[str]:
+    """The first `instructions_per_set` instructions of a split, taken every k-th so templates stay mixed."""
+    from lerobot_robodreamer.envs.split import load_split
+
+    texts = load_split()[split]
+    n = recipe["eval"]["instructions_per_set"]
+    if n >= len(texts):
+        return texts
+    step = len(texts) / n
+    return [texts[int(i * step)] for i in range(n)]
+
+
+def cmd_demos(recipe: dict, out: Path, args) -> None:
+    d = recipe["demos"]
+    data = out / "data"
+    if (data / "meta" / "info.json").exists():
+        print(f"{data} exists; keeping it")
+        return
+    run([str(BIN / "robodreamer-make-demos"), "--split", d["split"], "--episodes", str(d["episodes"]), "--output", str(data),
+         "--seed", str(d["seed"]), "--image-size", str(d["image_size"]), "--no-video"], out, out / "make_demos.log")
+
+
+def cmd_train(recipe: dict, out: Path, args) -> None:
+    t, m = recipe["train"], recipe["methods"][args.method]
+    data = Path(args.data) if args.data else out / "data"
+    run_dir = out / "train" / f"{args.method}_s{args.seed}"
+    flags = [f"--policy.type={m['type']}", *t["common"], *(t["robodreamer_common"] if m["type"] == "robodreamer" else []),
+             *m["flags"], "--dataset.repo_id=local/robodreamer_tabletop", f"--dataset.root={data}", f"--output_dir={run_dir}",
+             f"--steps={args.steps or t['steps']}", f"--batch_size={t['batch_size']}", f"--save_freq={t.get('save_freq', t['steps'])}",
+             f"--seed={args.seed}"]
+    (out / "train").mkdir(parents=True, exist_ok=True)
+    run([str(BIN / "lerobot-train"), *flags], out, out / "train" / f"{args.method}_s{args.seed}.log")
+
+
+def cmd_eval(recipe: dict, out: Path, args) -> None:
+    row, e = recipe["rows"][args.row], recipe["eval"]
+    ckpt = checkpoint_dir(out, row["method"], args.seed)
+    results = {}
+    for split in e["sets"]:
+        eval_dir = out / "eval" / f"{args.row}_s{args.seed}" / split
+        if (eval_dir / "eval_info.json").exists():
+            print(f"{eval_dir} done; keeping it")
+        else:
+            n = e["episodes_per_instruction"]
+            flags = [f"--policy.path={ckpt}", f"--policy.device={e.get('device', 'cpu')}", "--env.type=robodreamer_tabletop",
+                     f"--env.task={','.join(eval_instructions(recipe, split))}", f"--eval.n_episodes={n}", f"--eval.batch_size={n}",
+                     f"--output_dir={eval_dir}", f"--seed={e['seed']}", *row["eval_flags"],
+                     *([GOAL_RENAME] if row.get("goal_image") else []), *(["--policy.save_predicted_video=true"] if args.videos else [])]
+            eval_dir.parent.mkdir(parents=True, exist_ok=True)
+            run([str(BIN / "lerobot-eval"), *flags], out, eval_dir.parent / f"{split}.log")
+        results[split] = summarise_eval(json.loads((eval_dir / "eval_info.json").read_text()))
+    print(json.dumps(results, indent=2))
+
+
+def summarise_eval(info: dict) -> dict:
+    """lerobot-eval's eval_info.json -> successes / episodes and per-instruction success."""
+    per_task = {}
+    for group in info.get("per_task", []):
+        metrics = group.get("metrics", group)
+        per_task[group.get("task_group", str(len(per_task)))] = [bool(s) for s in metrics.get("successes", [])]
+    successes = [s for v in per_task.values() for s in v]
+    return {"episodes": len(successes), "successes": int(sum(successes)), "per_instruction": per_task}
+
+
+def cmd_align(recipe: dict, out: Path, args) -> None:
+    """Plan alignment: one plan from each evaluation episode's first frame, judged by the colour detector."""
+    import torch
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+    from lerobot_robodreamer.envs.alignment import plan_alignment
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.tasks import parse_task
+
+    row, e = recipe["rows"][args.row], recipe["eval"]
+    ckpt = checkpoint_dir(out, row["method"], args.seed)
+    policy = RoboDreamerPolicy.from_pretrained(ckpt).eval()
+    for flag in row["eval_flags"]:  # the row's composition, e.g. --policy.plan_with=[language,goal_image]
+        if flag.startswith("--policy.plan_with="):
+            policy.config.plan_with = tuple(flag.split("=", 1)[1].strip("[]").split(","))
+    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
+    policy.config.save_predicted_video = True
+    size = policy.config.image_features[policy.config.camera_key].shape[-1]
+    result = {}
+    for split in e["sets"]:
+        rows = []
+        for text in eval_instructions(recipe, split):
+            env = RoboDreamerTabletopEnv(task=text, image_size=size)
+            for k in range(e["episodes_per_instruction"]):
+                seed = e["seed"] + k
+                obs, _ = env.reset(seed=seed)
+                frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
+                batch = {policy.config.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text}
+                if row.get("goal_image"):
+                    batch[policy.config.goal_image_key] = torch.from_numpy(env.render_goal()).permute(2, 0, 1).float() / 255
+                policy.reset()
+                policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
+                plan = policy.decode_predicted_latents(policy.last_predicted_latents)  # (T, H, W, 3) uint8
+                first = (frame.permute(1, 2, 0).numpy() * 255).astype("uint8")
+                verdict = plan_alignment(resize_frames([first, *plan], first.shape[0]), parse_task(text))
+                ins = parse_task(text)
+                rows.append({"instruction": text, "seed": seed, "aligned": bool(verdict["aligned"]),
+                             "relation": ins.relation or ins.verb})
+            env.close()
+        result[split] = rows
+    path = out / "align" / f"{args.row}_s{args.seed}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2))
+    for split, rows in result.items():
+        print(f"{split}: {sum(r['aligned'] for r in rows)}/{len(rows)} plans aligned")
+
+
+def resize_frames(frames, size: int):
+    import numpy as np
+    from PIL import Image
+
+    return np.stack([np.asarray(Image.fromarray(f).resize((size, size), Image.BILINEAR)) for f in frames])
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate (sound at 0 and n successes, unlike the normal one)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("stage", choices=["demos", "train", "eval", "align", "report"])
+    ap.add_argument("--recipe", default="cpu")
+    ap.add_argument("--out", type=Path, default=None, help="default: outputs/results/<recipe>")
+    ap.add_argument("--method")
+    ap.add_argument("--row")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--steps", type=int, default=None, help="override the recipe's training steps")
+    ap.add_argument("--data", default=None, help="an existing demonstrations dataset root")
+    ap.add_argument("--videos", action="store_true", help="eval: also write the imagined plans (pred_episode_N.mp4)")
+    args = ap.parse_args()
+    recipe = load_recipe(args.recipe)
+    out = (args.out or REPO / "outputs" / "results" / Path(args.recipe).stem).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    {"demos": cmd_demos, "train": cmd_train, "eval": cmd_eval, "align": cmd_align, "report": cmd_report}[args.stage](recipe, out, args)
+
+
+def rate(successes: int, n: int) -> dict:
+    low, high = wilson(successes, n)
+    return {"successes": successes, "n": n, "rate": successes / n if n else None, "ci95": [low, high]}
+
+
+def cmd_report(recipe: dict, out: Path, args) -> None:
+    """Gather eval and alignment JSON into benchmarks/results/tabletop_<recipe>.json, a Markdown table and plots."""
+    name = Path(args.recipe).stem
+    report = {"recipe": name, "recipe_file": f"benchmarks/recipes/{name}.json", "eval": recipe["eval"], "rows": {}}
+    for row_name, row in recipe["rows"].items():
+        entry = {"label": row["label"], "method": row["method"], "seeds": {}, "pooled": {}, "alignment": {}}
+        for run_dir in sorted((out / "eval").glob(f"{row_name}_s*")):
+            seed = run_dir.name.rsplit("_s", 1)[1]
+            per_split = {}
+            for split in recipe["eval"]["sets"]:
+                info = run_dir / split / "eval_info.json"
+                if info.exists():
+                    summary = summarise_eval(json.loads(info.read_text()))
+                    per_split[split] = {**rate(summary["successes"], summary["episodes"]), "per_instruction": summary["per_instruction"]}
+            entry["seeds"][seed] = per_split
+        for split in recipe["eval"]["sets"]:
+            runs = [v[split] for v in entry["seeds"].values() if split in v]
+            if runs:
+                entry["pooled"][split] = rate(sum(r["successes"] for r in runs), sum(r["n"] for r in runs))
+                entry["pooled"][split]["seeds"] = len(runs)
+        for align_file in sorted((out / "align").glob(f"{row_name}_s*.json")):
+            for split, rows in json.loads(align_file.read_text()).items():
+                bucket = entry["alignment"].setdefault(split, {"all": [0, 0], "per_relation": {}})
+                for r in rows:
+                    bucket["all"][0] += r["aligned"]
+                    bucket["all"][1] += 1
+                    rel = bucket["per_relation"].setdefault(r["relation"], [0, 0])
+                    rel[0] += r["aligned"]
+                    rel[1] += 1
+        entry["alignment"] = {split: {"all": rate(*b["all"]), "per_relation": {k: rate(*v) for k, v in sorted(b["per_relation"].items())}}
+                              for split, b in entry["alignment"].items()}
+        report["rows"][row_name] = entry
+    results = REPO / "benchmarks" / "results"
+    (results / f"tabletop_{name}.json").write_text(json.dumps(report, indent=2) + "\n")
+    table = markdown_table(report, recipe["eval"]["sets"])
+    (results / f"tabletop_{name}.md").write_text(table)
+    print(table)
+    plot(report, recipe["eval"]["sets"], REPO / "docs" / "results", name)
+
+
+def fmt(r: dict | None) -> str:
+    if not r or r["n"] == 0:
+        return "not run"
+    return f"{100 * r['rate']:.1f}% [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}] ({r['successes']}/{r['n']})"
+
+
+def markdown_table(report: dict, sets: list[str]) -> str:
+    head = "| row | " + " | ".join(f"success, {s}" for s in sets) + " | " + " | ".join(f"plan alignment, {s}" for s in sets) + " | training seeds |"
+    lines = [head, "|" + "---|" * (2 + 2 * len(sets))]
+    for row in report["rows"].values():
+        cells = [fmt(row["pooled"].get(s)) for s in sets]
+        cells += [fmt(row["alignment"].get(s, {}).get("all")) if row["alignment"] else "n/a (no plan)" for s in sets]
+        lines.append(f"| {row['label']} | " + " | ".join(cells) + f" | {len(row['seeds'])} |")
+    return "\n".join(lines) + "\n\nsuccess: lerobot-eval pc_success, 95 % Wilson interval, (successes/episodes) pooled over training seeds.\n"
+
+
+def plot(report: dict, sets: list[str], folder: Path, name: str) -> None:
+    """success_<recipe>.png (seen vs unseen per row) and alignment_<recipe>.png (per relation)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed (pip install -e '.[results]'): no plots written")
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = [r for r in report["rows"].values() if r["pooled"]]
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    width = 0.8 / len(sets)
+    for k, split in enumerate(sets):
+        xs = [i + k * width for i in range(len(rows))]
+        vals = [100 * (r["pooled"].get(split, {}).get("rate") or 0) for r in rows]
+        err = [[100 * ((r["pooled"].get(split, {}).get("rate") or 0) - r["pooled"].get(split, {"ci95": [0, 0]})["ci95"][0]) for r in rows],
+               [100 * (r["pooled"].get(split, {"ci95": [0, 0]})["ci95"][1] - (r["pooled"].get(split, {}).get("rate") or 0)) for r in rows]]
+        ax.bar(xs, vals, width, yerr=err, capsize=3, label=split)
+    ax.set_xticks([i + width * (len(sets) - 1) / 2 for i in range(len(rows))], [r["label"] for r in rows], rotation=15, ha="right", fontsize=7)
+    ax.set_ylabel("task success (%)")
+    ax.set_ylim(0, 100)
+    ax.legend()
+    ax.set_title(f"Tabletop compositional split, lerobot-eval ({name} recipe; bars: 95% Wilson)")
+    fig.tight_layout()
+    fig.savefig(folder / f"success_{name}.png", dpi=120)
+    plt.close(fig)
+
+    aligned = [r for r in report["rows"].values() if r["alignment"]]
+    if not aligned:
+        return
+    relations = sorted({rel for r in aligned for s in r["alignment"].values() for rel in s["per_relation"]})
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    width = 0.8 / len(aligned)
+    for k, r in enumerate(aligned):
+        pooled = {}
+        for s in r["alignment"].values():
+            for rel, v in s["per_relation"].items():
+                a, n = pooled.get(rel, (0, 0))
+                pooled[rel] = (a + v["successes"], n + v["n"])
+        vals = [100 * pooled[rel][0] / pooled[rel][1] if rel in pooled and pooled[rel][1] else 0 for rel in relations]
+        ax.bar([i + k * width for i in range(len(relations))], vals, width, label=r["label"])
+    ax.set_xticks([i + width * (len(aligned) - 1) / 2 for i in range(len(relations))], relations, rotation=15, ha="right", fontsize=8)
+    ax.set_ylabel("plans aligned (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=7)
+    ax.set_title("Plan alignment per relation (colour detector on the plan's last frame; seen + unseen)")
+    fig.tight_layout()
+    fig.savefig(folder / f"alignment_{name}.png", dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

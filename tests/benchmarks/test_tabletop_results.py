@@ -1,0 +1,102 @@
+"""The results script's arithmetic and its recipes: intervals, eval summaries, the report, flags that parse."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import draccus
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+RECIPES = sorted((REPO / "benchmarks" / "recipes").glob("*.json"))
+
+
+@pytest.fixture(scope="module")
+def results():
+    spec = importlib.util.spec_from_file_location("tabletop_results", REPO / "benchmarks" / "tabletop_results.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["tabletop_results"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_wilson_interval_matches_known_values(results):
+    low, high = results.wilson(0, 10)
+    assert low == 0.0 and high == pytest.approx(0.2775, abs=1e-3)
+    low, high = results.wilson(5, 10)
+    assert (low, high) == (pytest.approx(0.2366, abs=1e-3), pytest.approx(0.7634, abs=1e-3))
+    low, high = results.wilson(10, 10)
+    assert high == 1.0 and low == pytest.approx(0.7225, abs=1e-3)
+
+
+def eval_info(successes: dict[str, list[bool]]) -> dict:
+    return {"per_task": [{"task_group": t, "task_id": 0, "metrics": {"successes": s}} for t, s in successes.items()],
+            "overall": {"pc_success": 0.0, "n_episodes": sum(map(len, successes.values()))}}
+
+
+def test_summarise_eval_counts_episodes_per_instruction(results):
+    s = results.summarise_eval(eval_info({"move red block near blue block": [True, False], "pick red block": [False, False]}))
+    assert (s["episodes"], s["successes"]) == (4, 1)
+    assert s["per_instruction"]["move red block near blue block"] == [True, False]
+
+
+def test_report_pools_seeds_and_groups_alignment_by_relation(results, tmp_path, monkeypatch):
+    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
+    out = tmp_path / "out"
+    for seed, wins in ((0, [True, False]), (1, [True, True])):
+        for split in recipe["eval"]["sets"]:
+            d = out / "eval" / f"c_image_bc_s{seed}" / split
+            d.mkdir(parents=True)
+            (d / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": wins})))
+    (out / "align").mkdir()
+    (out / "align" / "a_robodreamer_s0.json").write_text(json.dumps({"test_unseen": [
+        {"instruction": "move red block near blue block", "seed": 0, "aligned": True, "relation": "near"},
+        {"instruction": "move red block on blue block", "seed": 0, "aligned": False, "relation": "on"},
+        {"instruction": "move green block near red block", "seed": 0, "aligned": False, "relation": "near"}]}))
+    monkeypatch.setattr(results, "REPO", tmp_path)  # write benchmarks/results and docs/results under tmp_path
+    (tmp_path / "benchmarks" / "results").mkdir(parents=True)
+
+    class Args:
+        recipe = "cpu"
+
+    results.cmd_report(recipe, out, Args)
+    report = json.loads((tmp_path / "benchmarks" / "results" / "tabletop_cpu.json").read_text())
+    bc = report["rows"]["c_image_bc"]["pooled"]["test_unseen"]
+    assert (bc["successes"], bc["n"], bc["seeds"]) == (3, 4, 2)
+    align = report["rows"]["a_robodreamer"]["alignment"]["test_unseen"]
+    assert align["all"]["successes"] == 1 and align["all"]["n"] == 3
+    assert align["per_relation"]["near"]["n"] == 2 and align["per_relation"]["on"]["successes"] == 0
+    table = (tmp_path / "benchmarks" / "results" / "tabletop_cpu.md").read_text()
+    assert "75.0%" in table and "not run" in table  # rows without runs say so instead of a number
+
+
+def test_eval_instructions_spread_over_the_split(results):
+    from lerobot_robodreamer.envs.split import load_split
+
+    recipe = {"eval": {"instructions_per_set": 8}}
+    picked = results.eval_instructions(recipe, "test_unseen")
+    split = load_split()["test_unseen"]
+    assert len(picked) == len(set(picked)) == 8 and set(picked) <= set(split)
+    assert picked[-1] in split[-len(split) // 4 :]  # not just the first few templates
+
+
+@pytest.mark.parametrize("recipe_path", RECIPES, ids=[p.stem for p in RECIPES])
+def test_recipe_flags_parse_into_the_policy_configs(recipe_path):
+    """A typo in a recipe (never run on a GPU here) must fail in CI, not hours into a run."""
+    import lerobot_policy_robodreamer  # noqa: F401  (registers the policy types)
+    from lerobot.configs.policies import PreTrainedConfig
+
+    recipe = json.loads(recipe_path.read_text())
+    assert set(r["method"] for r in recipe["rows"].values()) <= set(recipe["methods"])
+    for name, method in recipe["methods"].items():
+        flags = [*(recipe["train"]["robodreamer_common"] if method["type"] == "robodreamer" else []), *method["flags"]]
+        cls = PreTrainedConfig.get_choice_class(method["type"])
+        args = [f.replace("--policy.", "--", 1) for f in flags if f.startswith("--policy.")]
+        cfg = draccus.parse(cls, args=args)
+        assert cfg.type == method["type"], name
+        for row in recipe["rows"].values():  # the eval-time overrides of this method's rows parse too
+            if row["method"] == name:
+                draccus.parse(cls, args=args + [f.replace("--policy.", "--", 1) for f in row["eval_flags"] if f.startswith("--policy.")])
