@@ -52,8 +52,10 @@ def run(cmd: list[str], out: Path, log: Path) -> None:
     print(f"  done in {time.time() - start:.0f} s (log: {log})", flush=True)
 
 
-def checkpoint_dir(out: Path, method: str, seed: int) -> Path:
-    return out / "train" / f"{method}_s{seed}" / "checkpoints" / "last" / "pretrained_model"
+def checkpoint_dir(out: Path, method: str, seed: int, step: int | None = None) -> Path:
+    """A run's checkpoint: `step` (lerobot-train's zero-padded folder name), or the last one."""
+    name = "last" if step is None else f"{step:06d}"
+    return out / "train" / f"{method}_s{seed}" / "checkpoints" / name / "pretrained_model"
 
 
 def eval_instructions(recipe: dict, split: str) -> list[str]:
@@ -92,7 +94,7 @@ def cmd_train(recipe: dict, out: Path, args) -> None:
 
 def cmd_eval(recipe: dict, out: Path, args) -> None:
     row, e = recipe["rows"][args.row], recipe["eval"]
-    ckpt = checkpoint_dir(out, row["method"], args.seed)
+    ckpt = checkpoint_dir(out, row["method"], args.seed, e.get("checkpoint_step"))
     results = {}
     for split in e["sets"]:
         eval_dir = out / "eval" / f"{args.row}_s{args.seed}" / split
@@ -102,7 +104,8 @@ def cmd_eval(recipe: dict, out: Path, args) -> None:
             n = e["episodes_per_instruction"]
             flags = [f"--policy.path={ckpt}", f"--policy.device={e.get('device', 'cpu')}", "--env.type=robodreamer_tabletop",
                      f"--env.task={','.join(eval_instructions(recipe, split))}", f"--eval.n_episodes={n}", f"--eval.batch_size={n}",
-                     f"--output_dir={eval_dir}", f"--seed={e['seed']}", *row["eval_flags"],
+                     "--eval.use_async_envs=false",  # worker processes per instruction cost more than they save here
+                     f"--output_dir={eval_dir}", f"--seed={e['seed']}", *e.get("env_flags", []), *row["eval_flags"],
                      *([GOAL_RENAME] if row.get("goal_image") else []), *(["--policy.save_predicted_video=true"] if args.videos else [])]
             eval_dir.parent.mkdir(parents=True, exist_ok=True)
             run([str(BIN / "lerobot-eval"), *flags], out, eval_dir.parent / f"{split}.log")
@@ -111,13 +114,15 @@ def cmd_eval(recipe: dict, out: Path, args) -> None:
 
 
 def summarise_eval(info: dict) -> dict:
-    """lerobot-eval's eval_info.json -> successes / episodes and per-instruction success."""
-    per_task = {}
+    """lerobot-eval's eval_info.json -> successes / episodes, per-instruction success, and the episodes'
+    best reward (with --env.reward_type=progress: the best progress, 1 = success)."""
+    per_task, best = {}, []
     for group in info.get("per_task", []):
         metrics = group.get("metrics", group)
         per_task[group.get("task_group", str(len(per_task)))] = [bool(s) for s in metrics.get("successes", [])]
+        best.extend(float(r) for r in metrics.get("max_rewards", []))
     successes = [s for v in per_task.values() for s in v]
-    return {"episodes": len(successes), "successes": int(sum(successes)), "per_instruction": per_task}
+    return {"episodes": len(successes), "successes": int(sum(successes)), "per_instruction": per_task, "max_rewards": best}
 
 
 def cmd_align(recipe: dict, out: Path, args) -> None:
@@ -131,7 +136,7 @@ def cmd_align(recipe: dict, out: Path, args) -> None:
     from lerobot_robodreamer.envs.tasks import parse_task
 
     row, e = recipe["rows"][args.row], recipe["eval"]
-    ckpt = checkpoint_dir(out, row["method"], args.seed)
+    ckpt = checkpoint_dir(out, row["method"], args.seed, e.get("checkpoint_step"))
     policy = RoboDreamerPolicy.from_pretrained(ckpt).eval()
     for flag in row["eval_flags"]:  # the row's composition, e.g. --policy.plan_with=[language,goal_image]
         if flag.startswith("--policy.plan_with="):
@@ -221,13 +226,15 @@ def cmd_report(recipe: dict, out: Path, args) -> None:
                 info = run_dir / split / "eval_info.json"
                 if info.exists():
                     summary = summarise_eval(json.loads(info.read_text()))
-                    per_split[split] = {**rate(summary["successes"], summary["episodes"]), "per_instruction": summary["per_instruction"]}
+                    per_split[split] = {**rate(summary["successes"], summary["episodes"]), "per_instruction": summary["per_instruction"],
+                                        "max_rewards": summary["max_rewards"]}
             entry["seeds"][seed] = per_split
         for split in recipe["eval"]["sets"]:
             runs = [v[split] for v in entry["seeds"].values() if split in v]
             if runs:
                 entry["pooled"][split] = rate(sum(r["successes"] for r in runs), sum(r["n"] for r in runs))
                 entry["pooled"][split]["seeds"] = len(runs)
+                entry["pooled"][split]["progress"] = mean_ci([x for r in runs for x in r["max_rewards"]])
         for align_file in sorted((out / "align").glob(f"{row_name}_s*.json")):
             for split, rows in json.loads(align_file.read_text()).items():
                 bucket = entry["alignment"].setdefault(split, {"all": [0, 0], "per_relation": {}})
@@ -248,6 +255,19 @@ def cmd_report(recipe: dict, out: Path, args) -> None:
     plot(report, recipe["eval"]["sets"], REPO / "docs" / "results", name)
 
 
+def mean_ci(xs: list[float]) -> dict | None:
+    """Mean and normal-approximation 95 % interval of per-episode values (the best progress)."""
+    if not xs:
+        return None
+    n, mean = len(xs), sum(xs) / len(xs)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1)) if n > 1 else 0.0
+    return {"mean": mean, "ci95": [mean - 1.96 * sd / math.sqrt(n), mean + 1.96 * sd / math.sqrt(n)], "n": n}
+
+
+def fmt_progress(p: dict | None) -> str:
+    return "n/a" if not p else f"{p['mean']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}]"
+
+
 def fmt(r: dict | None) -> str:
     if not r or r["n"] == 0:
         return "not run"
@@ -255,13 +275,17 @@ def fmt(r: dict | None) -> str:
 
 
 def markdown_table(report: dict, sets: list[str]) -> str:
-    head = "| row | " + " | ".join(f"success, {s}" for s in sets) + " | " + " | ".join(f"plan alignment, {s}" for s in sets) + " | training seeds |"
-    lines = [head, "|" + "---|" * (2 + 2 * len(sets))]
+    head = ("| row | " + " | ".join(f"success, {s}" for s in sets) + " | " + " | ".join(f"progress, {s}" for s in sets)
+            + " | " + " | ".join(f"plan alignment, {s}" for s in sets) + " | training seeds |")
+    lines = [head, "|" + "---|" * (2 + 3 * len(sets))]
     for row in report["rows"].values():
         cells = [fmt(row["pooled"].get(s)) for s in sets]
+        cells += [fmt_progress(row["pooled"].get(s, {}).get("progress")) for s in sets]
         cells += [fmt(row["alignment"].get(s, {}).get("all")) if row["alignment"] else "n/a (no plan)" for s in sets]
         lines.append(f"| {row['label']} | " + " | ".join(cells) + f" | {len(row['seeds'])} |")
-    return "\n".join(lines) + "\n\nsuccess: lerobot-eval pc_success, 95 % Wilson interval, (successes/episodes) pooled over training seeds.\n"
+    return ("\n".join(lines) + "\n\nsuccess: lerobot-eval pc_success, 95 % Wilson interval, (successes/episodes) pooled over training seeds. "
+            "progress: mean over episodes of the best progress reward (1 = success; RoboDreamerTabletopEnv.progress), normal 95 % interval. "
+            "plan alignment: share of first plans whose last frame shows the instructed relation (colour detector), Wilson interval.\n")
 
 
 def plot(report: dict, sets: list[str], folder: Path, name: str) -> None:

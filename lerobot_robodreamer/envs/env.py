@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 
 from .layout import expert_target, plan_push, sample_layout
 from .split import resolve_task
-from .tasks import Instruction, SceneState, check_success, parse_task
+from .tasks import LIFT_MIN_HEIGHT, Instruction, SceneState, check_success, parse_task
 from .world import (
     BLOCK_HALF,
     CONTROL_HZ,
@@ -38,6 +38,9 @@ from .world import (
     WorldSpec,
     build_mjcf,
 )
+
+REWARD_TYPES = ("sparse", "progress")
+PROGRESS_CAP = 0.99  # a "progress" reward below success, so max reward 1 still means success
 
 ACTION_DIM = 4
 STATE_DIM = 4
@@ -63,6 +66,9 @@ class RoboDreamerTabletopEnv(gym.Env):
         goal_image_in_observation: also return the goal image as a second camera, ``pixels`` becoming
             ``{"image": frame, "goal_image": goal}`` (what `lerobot-eval` turns into
             ``observation.images.image`` / ``observation.images.goal_image``); computed once per reset.
+        reward_type: ``"sparse"``, 1 on success else 0 (the benchmark's reward), or ``"progress"``:
+            1 on success, else the fraction of the way done (`progress`), for graded comparisons where
+            success is rare; lerobot-eval's ``max_rewards`` is then the best progress of an episode.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -78,8 +84,12 @@ class RoboDreamerTabletopEnv(gym.Env):
         include_goal_image: bool = False,
         render_mode: str = "rgb_array",
         goal_image_in_observation: bool = False,
+        reward_type: str = "sparse",
     ):
         super().__init__()
+        if reward_type not in REWARD_TYPES:
+            raise ValueError(f"reward_type={reward_type!r}: expected one of {REWARD_TYPES}.")
+        self.reward_type = reward_type
         if render_mode != "rgb_array":
             raise ValueError(f"render_mode={render_mode!r} is not supported: expected 'rgb_array'.")
         if not 8 <= int(image_size) <= 1024:
@@ -218,7 +228,22 @@ class RoboDreamerTabletopEnv(gym.Env):
         success = bool(check_success(self.instruction, self.scene_state()))
         terminated = success and self.terminate_on_success
         truncated = self._steps >= self._max_episode_steps and not terminated
-        return self._obs(), float(success), terminated, truncated, {"is_success": success}
+        reward = float(success) if success or self.reward_type == "sparse" else PROGRESS_CAP * self.progress()
+        return self._obs(), reward, terminated, truncated, {"is_success": success}
+
+    def progress(self) -> float:
+        """How far the instructed block got, in [0, 1]: the closed fraction of its initial xy distance to
+        where the expert would put it, or for "pick" of the lift the success check asks for. A measure
+        for comparisons when success is rare (not in the paper); success is still only `check_success`."""
+        obj = self.instruction.obj
+        if self.instruction.verb == "pick":
+            start = float(self._initial[obj][2]) - BLOCK_HALF
+            now = float(self._block_pos(obj)[2]) - BLOCK_HALF
+            return float(np.clip((now - start) / max(LIFT_MIN_HEIGHT - start, 1e-6), 0.0, 1.0))
+        target = self.expert_target()
+        start = np.linalg.norm(self._initial[obj][:2] - target)
+        now = np.linalg.norm(self._block_pos(obj)[:2] - target)
+        return float(np.clip(1.0 - now / max(start, 1e-6), 0.0, 1.0))
 
     def render(self) -> np.ndarray:
         """The current frame from the front camera, (image_size, image_size, 3) uint8."""

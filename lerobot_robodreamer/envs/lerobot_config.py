@@ -54,6 +54,9 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
     # camera: observations become `observation.images.image` + `observation.images.goal_image`, so a
     # policy trained on `observation.image` needs `--rename_map='{"observation.images.image": "observation.image"}'`.
     goal_image: bool = False
+    # "sparse" (1 on success) or "progress" (also partial credit: lerobot-eval's avg_max_reward becomes the
+    # mean best progress per episode; see RoboDreamerTabletopEnv.progress). pc_success is the same for both.
+    reward_type: str = "sparse"
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
@@ -86,6 +89,7 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
             "max_displacement": self.max_displacement,
             "episode_length": self.episode_length,
             "goal_image_in_observation": self.goal_image,
+            "reward_type": self.reward_type,
         }
 
     def instructions(self) -> list[str]:

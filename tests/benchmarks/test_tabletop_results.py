@@ -33,7 +33,8 @@ def test_wilson_interval_matches_known_values(results):
 
 
 def eval_info(successes: dict[str, list[bool]]) -> dict:
-    return {"per_task": [{"task_group": t, "task_id": 0, "metrics": {"successes": s}} for t, s in successes.items()],
+    return {"per_task": [{"task_group": t, "task_id": 0, "metrics": {"successes": s, "max_rewards": [1.0 if x else 0.5 for x in s]}}
+                         for t, s in successes.items()],
             "overall": {"pc_success": 0.0, "n_episodes": sum(map(len, successes.values()))}}
 
 
@@ -66,6 +67,7 @@ def test_report_pools_seeds_and_groups_alignment_by_relation(results, tmp_path, 
     report = json.loads((tmp_path / "benchmarks" / "results" / "tabletop_cpu.json").read_text())
     bc = report["rows"]["c_image_bc"]["pooled"]["test_unseen"]
     assert (bc["successes"], bc["n"], bc["seeds"]) == (3, 4, 2)
+    assert bc["progress"]["mean"] == pytest.approx((1 + 0.5 + 1 + 1) / 4)
     align = report["rows"]["a_robodreamer"]["alignment"]["test_unseen"]
     assert align["all"]["successes"] == 1 and align["all"]["n"] == 3
     assert align["per_relation"]["near"]["n"] == 2 and align["per_relation"]["on"]["successes"] == 0
