@@ -5,6 +5,7 @@
     python benchmarks/tabletop_results.py eval   --recipe cpu --row a_robodreamer [--seed 0]
     python benchmarks/tabletop_results.py align  --recipe cpu --row a_robodreamer [--seed 0]
     python benchmarks/tabletop_results.py report --recipe cpu
+    python benchmarks/tabletop_results.py ship   --recipe cpu --row a_robodreamer   # -> checkpoints/
 
 A recipe (`benchmarks/recipes/<name>.json`) holds everything that decides a number: the demonstrations,
 the lerobot-train flags of each method, the rows of the table (a method plus lerobot-eval flags, e.g.
@@ -192,7 +193,7 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("stage", choices=["demos", "train", "eval", "align", "report"])
+    ap.add_argument("stage", choices=["demos", "train", "eval", "align", "report", "ship"])
     ap.add_argument("--recipe", default="cpu")
     ap.add_argument("--out", type=Path, default=None, help="default: outputs/results/<recipe>")
     ap.add_argument("--method")
@@ -205,7 +206,32 @@ def main() -> None:
     recipe = load_recipe(args.recipe)
     out = (args.out or REPO / "outputs" / "results" / Path(args.recipe).stem).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    {"demos": cmd_demos, "train": cmd_train, "eval": cmd_eval, "align": cmd_align, "report": cmd_report}[args.stage](recipe, out, args)
+    {"demos": cmd_demos, "train": cmd_train, "eval": cmd_eval, "align": cmd_align, "report": cmd_report,
+     "ship": cmd_ship}[args.stage](recipe, out, args)
+
+
+def cmd_ship(recipe: dict, out: Path, args) -> None:
+    """Copy a row's evaluated checkpoint into checkpoints/robodreamer_tabletop_<recipe>/ with its evidence:
+    the training log (progress-bar noise dropped), the unseen-set eval_info.json, and a train_config.json
+    whose machine-specific paths are made relative to the results folder."""
+    import shutil
+
+    row, e = recipe["rows"][args.row], recipe["eval"]
+    src = checkpoint_dir(out, row["method"], args.seed, e.get("checkpoint_step"))
+    dest = REPO / "checkpoints" / f"robodreamer_tabletop_{Path(args.recipe).stem}"
+    if dest.exists():
+        shutil.rmtree(dest)
+    shutil.copytree(src, dest)
+    log = (out / "train" / f"{row['method']}_s{args.seed}.log").read_text(errors="replace").replace("\r", "\n")
+    keep = [line[line.find("INFO"):] if "INFO" in line else line for line in log.splitlines()
+            if line.strip() and ("INFO" in line or not line.lstrip().startswith("Training:"))]
+    (dest / "training_log.txt").write_text("\n".join(keep) + "\n")
+    shutil.copy(out / "eval" / f"{args.row}_s{args.seed}" / e["sets"][0] / "eval_info.json", dest / "eval_info.json")
+    for name in ("train_config.json", "eval_info.json"):  # no paths of the machine that trained it
+        path = dest / name
+        if path.exists():
+            path.write_text(path.read_text().replace(str(out), f"outputs/results/{Path(args.recipe).stem}"))
+    print(f"shipped {src} -> {dest} ({sum(f.stat().st_size for f in dest.iterdir()) / 2**20:.1f} MiB)")
 
 
 def rate(successes: int, n: int) -> dict:
