@@ -128,6 +128,7 @@ def summarise_eval(info: dict) -> dict:
 
 def cmd_align(recipe: dict, out: Path, args) -> None:
     """Plan alignment: one plan from each evaluation episode's first frame, judged by the colour detector."""
+    import numpy as np
     import torch
     from lerobot.policies.factory import make_pre_post_processors
 
@@ -162,9 +163,10 @@ def cmd_align(recipe: dict, out: Path, args) -> None:
                 plan = policy.decode_predicted_latents(policy.last_predicted_latents)  # (T, H, W, 3) uint8
                 first = (frame.permute(1, 2, 0).numpy() * 255).astype("uint8")
                 verdict = plan_alignment(resize_frames([first, *plan], first.shape[0]), parse_task(text))
+                static = plan_alignment(np.stack([first, first]), parse_task(text))  # reference: nothing moves
                 ins = parse_task(text)
                 rows.append({"instruction": text, "seed": seed, "aligned": bool(verdict["aligned"]),
-                             "relation": ins.relation or ins.verb})
+                             "static_plan_aligned": bool(static["aligned"]), "relation": ins.relation or ins.verb})
             env.close()
         result[split] = rows
     path = out / "align" / f"{args.row}_s{args.seed}.json"
@@ -263,14 +265,16 @@ def cmd_report(recipe: dict, out: Path, args) -> None:
                 entry["pooled"][split]["progress"] = mean_ci([x for r in runs for x in r["max_rewards"]])
         for align_file in sorted((out / "align").glob(f"{row_name}_s*.json")):
             for split, rows in json.loads(align_file.read_text()).items():
-                bucket = entry["alignment"].setdefault(split, {"all": [0, 0], "per_relation": {}})
+                bucket = entry["alignment"].setdefault(split, {"all": [0, 0], "static": [0, 0], "per_relation": {}})
                 for r in rows:
                     bucket["all"][0] += r["aligned"]
                     bucket["all"][1] += 1
+                    bucket["static"][0] += r.get("static_plan_aligned", False)
+                    bucket["static"][1] += "static_plan_aligned" in r
                     rel = bucket["per_relation"].setdefault(r["relation"], [0, 0])
                     rel[0] += r["aligned"]
                     rel[1] += 1
-        entry["alignment"] = {split: {"all": rate(*b["all"]), "per_relation": {k: rate(*v) for k, v in sorted(b["per_relation"].items())}}
+        entry["alignment"] = {split: {"all": rate(*b["all"]), "static_plan": rate(*b["static"]), "per_relation": {k: rate(*v) for k, v in sorted(b["per_relation"].items())}}
                               for split, b in entry["alignment"].items()}
         report["rows"][row_name] = entry
     results = REPO / "benchmarks" / "results"
@@ -309,6 +313,10 @@ def markdown_table(report: dict, sets: list[str]) -> str:
         cells += [fmt_progress(row["pooled"].get(s, {}).get("progress")) for s in sets]
         cells += [fmt(row["alignment"].get(s, {}).get("all")) if row["alignment"] else "n/a (no plan)" for s in sets]
         lines.append(f"| {row['label']} | " + " | ".join(cells) + f" | {len(row['seeds'])} |")
+    static = next((r["alignment"] for r in report["rows"].values() if r["alignment"]), None)
+    if static:  # the same episodes' first frames, judged as a plan in which nothing moves
+        cells = ["-"] * (2 * len(sets)) + [fmt(static.get(s, {}).get("static_plan")) for s in sets]
+        lines.append("| reference: no-change plan (current frame repeated) | " + " | ".join(cells) + " | - |")
     return ("\n".join(lines) + "\n\nsuccess: lerobot-eval pc_success, 95 % Wilson interval, (successes/episodes) pooled over training seeds. "
             "progress: mean over episodes of the best progress reward (1 = success; RoboDreamerTabletopEnv.progress), normal 95 % interval. "
             "plan alignment: share of first plans whose last frame shows the instructed relation (colour detector), Wilson interval.\n")
