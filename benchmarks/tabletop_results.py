@@ -246,7 +246,8 @@ def cmd_report(recipe: dict, out: Path, args) -> None:
     name = Path(args.recipe).stem
     report = {"recipe": name, "recipe_file": f"benchmarks/recipes/{name}.json", "eval": recipe["eval"], "rows": {}}
     for row_name, row in recipe["rows"].items():
-        entry = {"label": row["label"], "method": row["method"], "seeds": {}, "pooled": {}, "alignment": {}}
+        entry = {"label": row["label"], "method": row["method"], "type": recipe["methods"][row["method"]]["type"],
+                 "seeds": {}, "pooled": {}, "alignment": {}}
         for run_dir in sorted((out / "eval").glob(f"{row_name}_s*")):
             seed = run_dir.name.rsplit("_s", 1)[1]
             per_split = {}
@@ -291,7 +292,8 @@ def mean_ci(xs: list[float]) -> dict | None:
         return None
     n, mean = len(xs), sum(xs) / len(xs)
     sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1)) if n > 1 else 0.0
-    return {"mean": mean, "ci95": [mean - 1.96 * sd / math.sqrt(n), mean + 1.96 * sd / math.sqrt(n)], "n": n}
+    half = 1.96 * sd / math.sqrt(n)
+    return {"mean": mean, "ci95": [max(0.0, mean - half), min(1.0, mean + half)], "n": n}  # values lie in [0, 1]
 
 
 def fmt_progress(p: dict | None) -> str:
@@ -311,7 +313,8 @@ def markdown_table(report: dict, sets: list[str]) -> str:
     for row in report["rows"].values():
         cells = [fmt(row["pooled"].get(s)) for s in sets]
         cells += [fmt_progress(row["pooled"].get(s, {}).get("progress")) for s in sets]
-        cells += [fmt(row["alignment"].get(s, {}).get("all")) if row["alignment"] else "n/a (no plan)" for s in sets]
+        no_plan = row.get("type") == "robodreamer_image_bc"
+        cells += ["n/a (no plan)" if no_plan else fmt(row["alignment"].get(s, {}).get("all")) for s in sets]
         lines.append(f"| {row['label']} | " + " | ".join(cells) + f" | {len(row['seeds'])} |")
     static = next((r["alignment"] for r in report["rows"].values() if r["alignment"]), None)
     if static:  # the same episodes' first frames, judged as a plan in which nothing moves
