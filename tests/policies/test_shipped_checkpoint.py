@@ -1,0 +1,56 @@
+"""The checkpoint shipped in the repository: loads with --policy.path semantics, acts, and carries its evidence."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+
+
+def test_the_shipped_checkpoint_is_small_and_complete():
+    files = {p.name for p in SHIPPED.iterdir()}
+    assert {"config.json", "model.safetensors", "train_config.json", "training_log.txt", "eval_info.json"} <= files
+    assert any(name.startswith("policy_preprocessor") for name in files)
+    assert (SHIPPED / "model.safetensors").stat().st_size < 20 * 2**20  # small enough for a git repository
+    assert "End of training" in (SHIPPED / "training_log.txt").read_text() or "step:" in (SHIPPED / "training_log.txt").read_text()
+    info = json.loads((SHIPPED / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] > 0 and 0 <= info["overall"]["pc_success"] <= 100
+
+
+def test_the_readme_quotes_the_shipped_eval_info():
+    """The README's quick-start numbers come from the shipped eval_info.json, not from memory."""
+    info = json.loads((SHIPPED / "eval_info.json").read_text())
+    readme = (REPO / "README.md").read_text()
+    n = info["overall"]["n_episodes"]
+    assert re.search(rf"{info['overall']['pc_success']:.1f}% of {n} episodes", readme), "README must quote eval_info.json"
+
+
+def test_the_shipped_checkpoint_loads_strictly_and_plans_on_the_tabletop():
+    import lerobot_policy_robodreamer  # noqa: F401
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    policy = RoboDreamerPolicy.from_pretrained(SHIPPED, strict=True).eval()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(SHIPPED))
+    cfg = policy.config
+    env = RoboDreamerTabletopEnv(task="move red block near yellow block", image_size=cfg.image_features[cfg.camera_key].shape[-1])
+    obs, _ = env.reset(seed=0)
+    batch = {cfg.camera_key: torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255,
+             "observation.state": torch.from_numpy(obs["agent_pos"]), "task": "move red block near yellow block"}
+    actions = []
+    for _ in range(2):  # same seed, same plan: the checkpoint is deterministic given the noise
+        policy.reset()
+        actions.append(post(policy.select_action(pre(dict(batch)), generator=torch.Generator().manual_seed(0))))
+    assert actions[0].shape == (1, env.action_space.shape[0])
+    assert torch.isfinite(actions[0]).all() and torch.equal(actions[0], actions[1])
+    obs, *_ = env.step(np.clip(actions[0][0].numpy(), -1, 1))
+    env.close()
