@@ -326,7 +326,7 @@ def markdown_table(report: dict, sets: list[str]) -> str:
 
 
 def plot(report: dict, sets: list[str], folder: Path, name: str) -> None:
-    """success_<recipe>.png (seen vs unseen per row) and alignment_<recipe>.png (per relation)."""
+    """success_ / progress_<recipe>.png (seen vs unseen per row) and alignment_<recipe>.png (per relation)."""
     try:
         import matplotlib
 
@@ -337,22 +337,26 @@ def plot(report: dict, sets: list[str], folder: Path, name: str) -> None:
         return
     folder.mkdir(parents=True, exist_ok=True)
     rows = [r for r in report["rows"].values() if r["pooled"]]
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    width = 0.8 / len(sets)
-    for k, split in enumerate(sets):
-        xs = [i + k * width for i in range(len(rows))]
-        vals = [100 * (r["pooled"].get(split, {}).get("rate") or 0) for r in rows]
-        err = [[100 * ((r["pooled"].get(split, {}).get("rate") or 0) - r["pooled"].get(split, {"ci95": [0, 0]})["ci95"][0]) for r in rows],
-               [100 * (r["pooled"].get(split, {"ci95": [0, 0]})["ci95"][1] - (r["pooled"].get(split, {}).get("rate") or 0)) for r in rows]]
-        ax.bar(xs, vals, width, yerr=err, capsize=3, label=split)
-    ax.set_xticks([i + width * (len(sets) - 1) / 2 for i in range(len(rows))], [r["label"] for r in rows], rotation=15, ha="right", fontsize=7)
-    ax.set_ylabel("task success (%)")
-    ax.set_ylim(0, 100)
-    ax.legend()
-    ax.set_title(f"Tabletop compositional split, lerobot-eval ({name} recipe; bars: 95% Wilson)")
-    fig.tight_layout()
-    fig.savefig(folder / f"success_{name}.png", dpi=120)
-    plt.close(fig)
+    measures = {  # file name -> (value and interval of a pooled split, y label, title)
+        "success": (lambda p: (p.get("rate") or 0, p["ci95"]), "task success (%)", "bars: 95% Wilson"),
+        "progress": (lambda p: (p["progress"]["mean"], p["progress"]["ci95"]) if p.get("progress") else (0, [0, 0]),
+                     "best progress (%, 100 = success)", "partial credit, bars: 95% normal"),
+    }
+    for measure, (value, ylabel, note) in measures.items():
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        width = 0.8 / len(sets)
+        for k, split in enumerate(sets):
+            vals = [value(r["pooled"][split]) if split in r["pooled"] else (0, [0, 0]) for r in rows]
+            err = [[100 * (v - ci[0]) for v, ci in vals], [100 * (ci[1] - v) for v, ci in vals]]
+            ax.bar([i + k * width for i in range(len(rows))], [100 * v for v, _ in vals], width, yerr=err, capsize=3, label=split)
+        ax.set_xticks([i + width * (len(sets) - 1) / 2 for i in range(len(rows))], [r["label"] for r in rows], rotation=15, ha="right", fontsize=7)
+        ax.set_ylabel(ylabel)
+        ax.set_ylim(0, 100)
+        ax.legend()
+        ax.set_title(f"Tabletop compositional split, lerobot-eval ({name} recipe; {note})", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(folder / f"{measure}_{name}.png", dpi=120)
+        plt.close(fig)
 
     aligned = [r for r in report["rows"].values() if r["alignment"]]
     if not aligned:
