@@ -266,16 +266,16 @@ def cmd_report(recipe: dict, out: Path, args) -> None:
                 entry["pooled"][split]["progress"] = mean_ci([x for r in runs for x in r["max_rewards"]])
         for align_file in sorted((out / "align").glob(f"{row_name}_s*.json")):
             for split, rows in json.loads(align_file.read_text()).items():
-                bucket = entry["alignment"].setdefault(split, {"all": [0, 0], "static": [0, 0], "per_relation": {}})
+                bucket = entry["alignment"].setdefault(split, {"all": [0, 0], "static": {}, "per_relation": {}})
                 for r in rows:
                     bucket["all"][0] += r["aligned"]
                     bucket["all"][1] += 1
-                    bucket["static"][0] += r.get("static_plan_aligned", False)
-                    bucket["static"][1] += "static_plan_aligned" in r
+                    if "static_plan_aligned" in r:  # deterministic per episode: count each one once, not once per seed
+                        bucket["static"][(r["instruction"], r["seed"])] = r["static_plan_aligned"]
                     rel = bucket["per_relation"].setdefault(r["relation"], [0, 0])
                     rel[0] += r["aligned"]
                     rel[1] += 1
-        entry["alignment"] = {split: {"all": rate(*b["all"]), "static_plan": rate(*b["static"]), "per_relation": {k: rate(*v) for k, v in sorted(b["per_relation"].items())}}
+        entry["alignment"] = {split: {"all": rate(*b["all"]), "static_plan": rate(sum(b["static"].values()), len(b["static"])), "per_relation": {k: rate(*v) for k, v in sorted(b["per_relation"].items())}}
                               for split, b in entry["alignment"].items()}
         report["rows"][row_name] = entry
     results = REPO / "benchmarks" / "results"

@@ -54,9 +54,11 @@ def test_report_pools_seeds_and_groups_alignment_by_relation(results, tmp_path, 
             (d / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": wins})))
     (out / "align").mkdir()
     (out / "align" / "a_robodreamer_s0.json").write_text(json.dumps({"test_unseen": [
-        {"instruction": "move red block near blue block", "seed": 0, "aligned": True, "relation": "near"},
-        {"instruction": "move red block on blue block", "seed": 0, "aligned": False, "relation": "on"},
-        {"instruction": "move green block near red block", "seed": 0, "aligned": False, "relation": "near"}]}))
+        {"instruction": "move red block near blue block", "seed": 0, "aligned": True, "relation": "near", "static_plan_aligned": True},
+        {"instruction": "move red block on blue block", "seed": 0, "aligned": False, "relation": "on", "static_plan_aligned": False},
+        {"instruction": "move green block near red block", "seed": 0, "aligned": False, "relation": "near", "static_plan_aligned": False}]}))
+    (out / "align" / "a_robodreamer_s1.json").write_text(json.dumps({"test_unseen": [  # a second training seed, same episodes
+        {"instruction": "move red block near blue block", "seed": 0, "aligned": False, "relation": "near", "static_plan_aligned": True}]}))
     monkeypatch.setattr(results, "REPO", tmp_path)  # write benchmarks/results and docs/results under tmp_path
     (tmp_path / "benchmarks" / "results").mkdir(parents=True)
 
@@ -69,8 +71,10 @@ def test_report_pools_seeds_and_groups_alignment_by_relation(results, tmp_path, 
     assert (bc["successes"], bc["n"], bc["seeds"]) == (3, 4, 2)
     assert bc["progress"]["mean"] == pytest.approx((1 + 0.5 + 1 + 1) / 4)
     align = report["rows"]["a_robodreamer"]["alignment"]["test_unseen"]
-    assert align["all"]["successes"] == 1 and align["all"]["n"] == 3
-    assert align["per_relation"]["near"]["n"] == 2 and align["per_relation"]["on"]["successes"] == 0
+    assert align["all"]["successes"] == 1 and align["all"]["n"] == 4  # plans of both training seeds
+    assert align["per_relation"]["near"]["n"] == 3 and align["per_relation"]["on"]["successes"] == 0
+    # the no-change reference depends only on the episode: three distinct episodes, not one per seed
+    assert (align["static_plan"]["successes"], align["static_plan"]["n"]) == (1, 3)
     table = (tmp_path / "benchmarks" / "results" / "tabletop_cpu.md").read_text()
     assert "75.0%" in table and "not run" in table  # rows without runs say so instead of a number
 
