@@ -12,6 +12,7 @@ Import-light on purpose: importing this package (which the policy plugin does, t
 - `make_demos`     the `robodreamer-make-demos` CLI (LeRobotDataset v3)
 - `lerobot_config` the `robodreamer_tabletop` EnvConfig for lerobot-eval
 - `alignment`      the colour-based plan-alignment score of imagined videos
+- `oracle`         oracle video plans from the expert's look-ahead (a diagnostic of the learned parts)
 """
 
 from __future__ import annotations

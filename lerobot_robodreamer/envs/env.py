@@ -302,6 +302,29 @@ class RoboDreamerTabletopEnv(gym.Env):
         finally:
             clone.close()
 
+    def snapshot(self) -> dict:
+        """Everything `step` reads or writes, for `restore`: look ahead (e.g. an oracle plan) and come back.
+
+        MuJoCo's integration state (qpos, qvel, ctrl, mocap, eq_active, warm start, ...) plus the grasp
+        weld's pose, which `_try_grasp` writes into the *model*, and this class's own episode state.
+        """
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        physics = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, physics, spec)
+        return {"physics": physics, "eq_data": self.model.eq_data.copy(), "target": self._target.copy(),
+                "grasped": self._grasped, "max_bottom": dict(self._max_bottom), "steps": self._steps}
+
+    def restore(self, snap: dict) -> None:
+        """Return to a `snapshot` of this episode: the next `step` is exactly as if nothing ran since."""
+        mujoco.mj_setState(self.model, self.data, snap["physics"], mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.model.eq_data[:] = snap["eq_data"]
+        mujoco.mj_forward(self.model, self.data)  # positions derived from qpos (site_xpos of the state)
+        self._target = snap["target"].copy()
+        self._grasped = snap["grasped"]
+        self._max_bottom = dict(snap["max_bottom"])
+        self._steps = snap["steps"]
+        self._frame = None
+
     # --- internals --------------------------------------------------------------------------------
     def _block_pos(self, b: str) -> np.ndarray:
         q = self._block_qadr[b]

@@ -1,0 +1,131 @@
+"""Which learned part fails? A RoboDreamer checkpoint's inverse dynamics run closed loop on oracle plans.
+
+    python benchmarks/tabletop_oracle_plans.py --checkpoint checkpoints/robodreamer_tabletop_cpu \
+        --plans oracle model --recipe cpu --out benchmarks/results/tabletop_oracle_plans_cpu.json
+
+For every evaluation episode of the recipe (its instructions per set, episodes per instruction, seeds
+from its eval seed), the policy acts as in lerobot-eval (pre-processor, action queue, re-plan every
+`replan_every` steps, post-processor) with the plan coming from:
+- ``oracle``: the scripted expert's look-ahead from the current state (`lerobot_robodreamer.envs.oracle`),
+  i.e. a perfect video model; success is then the ceiling the inverse dynamics and re-planning allow;
+- ``model``: the checkpoint's own diffusion plans (the policy unchanged; a control for this loop,
+  comparable with lerobot-eval's numbers for the same checkpoint);
+- ``expert``: the expert's own actions, no learning at all (the benchmark's ceiling, 100 % by design).
+Reports success (95 % Wilson) and best progress per set. Not a method of the paper; a diagnostic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def results_module():
+    spec = importlib.util.spec_from_file_location("tabletop_results", REPO / "benchmarks" / "tabletop_results.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def oracle_video(frames: np.ndarray, size: int) -> torch.Tensor:
+    """Look-ahead frames (T, H, W, 3) uint8 -> a plan as the world model returns it, (1, 3, T, size, size) in [-1, 1]."""
+    from lerobot_robodreamer.planner import prepare_frames
+
+    video = torch.from_numpy(frames).permute(0, 3, 1, 2).float() / 255  # (T, 3, H, W)
+    return prepare_frames(video, size).transpose(0, 1)[None]
+
+
+def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int) -> dict:
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.oracle import ExpertLookahead
+
+    cfg = policy.config
+    env = RoboDreamerTabletopEnv(task=text, image_size=image_size, reward_type="progress")
+    try:
+        obs, _ = env.reset(seed=seed)
+        oracle = ExpertLookahead(env)
+        oracle.reset()
+        policy.reset()
+        generator = torch.Generator().manual_seed(seed)
+        best, success, steps = 0.0, False, 0
+        for steps in range(1, env._max_episode_steps + 1):
+            if plans == "expert":
+                action = oracle.expert.act()
+            else:
+                if plans == "oracle" and not policy._action_queue:  # a re-plan: hand the IDM the expert's future
+                    video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
+                    policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
+                frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
+                batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
+                action = post(policy.select_action(batch, generator=generator))
+                action = np.asarray(action.detach().cpu().numpy(), dtype=np.float32).reshape(-1)
+                oracle.track()  # the expert's phase follows the real episode, whatever acted
+            obs, reward, terminated, truncated, info = env.step(action)
+            best = max(best, float(reward))
+            if info["is_success"]:
+                success = True
+            if terminated or truncated:
+                break
+        return {"instruction": text, "seed": seed, "success": success, "best_progress": best, "steps": steps}
+    finally:
+        env.close()
+        if "sample" in vars(policy.planner.world_model):
+            del policy.planner.world_model.sample  # back to the real method
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", type=Path, default=REPO / "checkpoints" / "robodreamer_tabletop_cpu")
+    ap.add_argument("--plans", nargs="+", choices=["oracle", "model", "expert"], default=["oracle", "expert"])
+    ap.add_argument("--recipe", default="cpu", help="its eval section gives the instructions, episodes and seed")
+    ap.add_argument("--episodes-per-instruction", type=int, default=None, help="override the recipe's")
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+
+    import lerobot_policy_robodreamer  # noqa: F401  (registers the policy)
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    tr = results_module()
+    recipe = tr.load_recipe(args.recipe)
+    e = recipe["eval"]
+    n = args.episodes_per_instruction or e["episodes_per_instruction"]
+    torch.manual_seed(0)
+    policy = RoboDreamerPolicy.from_pretrained(args.checkpoint).eval()
+    policy.config.plan_with = ("language",)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
+    image_size = policy.config.image_features[policy.config.camera_key].shape[-1]
+    report = {"checkpoint": str(args.checkpoint.resolve().relative_to(REPO)) if args.checkpoint.resolve().is_relative_to(REPO) else str(args.checkpoint),
+              "recipe": args.recipe, "episodes_per_instruction": n, "seed": e["seed"],
+              "command": " ".join(["python", *sys.argv]), "plans": {}}
+    for plans in args.plans:
+        per_set = {}
+        for split in e["sets"]:
+            start = time.time()
+            episodes = [run_episode(policy, pre, post, text, e["seed"] + k, plans, image_size)
+                        for text in tr.eval_instructions(recipe, split) for k in range(n)]
+            wins = sum(ep["success"] for ep in episodes)
+            per_set[split] = {"success": tr.rate(wins, len(episodes)),
+                              "progress": tr.mean_ci([ep["best_progress"] for ep in episodes]),
+                              "seconds": round(time.time() - start, 1), "episodes": episodes}
+            print(f"{plans:>6} {split:<12} success {wins}/{len(episodes)}  "
+                  f"progress {per_set[split]['progress']['mean']:.2f}  ({per_set[split]['seconds']} s)", flush=True)
+        report["plans"][plans] = per_set
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
