@@ -35,6 +35,7 @@ from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
 from lerobot_robodreamer.image_backbones import IMAGE_BACKBONES
 
 GOAL_MODALITIES = ("goal_image", "goal_sketch")
+TRAIN_PARTS = ("world_model", "inverse_dynamics")
 GOAL_IMAGE_SOURCES = ("episode_last_frame", "feature")
 # Where a goal image may come from at inference, first match wins: the configured key (a dataset feature
 # or an observation the caller adds), what lerobot-eval makes of an env camera named "goal_image"
@@ -153,6 +154,12 @@ class RoboDreamerConfig(PreTrainedConfig):
     idm_pretrained_path: str | None = None  # optional local torchvision ResNet-18 state dict
     idm_backbone: str = "resnet18"  # the paper's; "small_cnn" (~0.6 M parameters) for small CPU checkpoints
 
+    # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
+    # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
+    # trains the inverse dynamics further without running the U-Net (about 10x cheaper per step on a CPU):
+    # the oracle-plan diagnostic found it, not the video model, limiting the CPU recipe (docs/results.md).
+    train_parts: tuple[str, ...] = TRAIN_PARTS
+
     # Closed-loop control
     replan_every: int = 4  # actions executed from one plan before re-planning (<= plan_frames * frame_stride)
     save_predicted_video: bool = False  # lerobot-eval writes the imagined plans as pred_episode_N.mp4
@@ -199,6 +206,9 @@ class RoboDreamerConfig(PreTrainedConfig):
                 f"replan_every must be in [1, plan_frames * frame_stride = {self.plan_frames * self.frame_stride}]. "
                 f"Got {self.replan_every=}."
             )
+        self.train_parts = _str_tuple(self.train_parts)
+        if not self.train_parts or any(p not in TRAIN_PARTS for p in self.train_parts):
+            raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PARTS}. Got {self.train_parts=}.")
         if self.idm_backbone not in IMAGE_BACKBONES:
             raise ValueError(f"idm_backbone must be one of {IMAGE_BACKBONES}. Got {self.idm_backbone=}.")
         if self.prediction_type not in ("v_prediction", "epsilon", "sample"):

@@ -65,7 +65,9 @@ class RoboDreamerPolicy(PreTrainedPolicy):
 
     # ---- LeRobot contract -------------------------------------------------------------------------------
     def get_optim_params(self) -> list[torch.nn.Parameter]:
-        return [p for p in self.parameters() if p.requires_grad]
+        """The parameters of the networks in `train_parts` (all of them by default)."""
+        parts = [getattr(self.planner, part) for part in self.config.train_parts]
+        return [p for part in parts for p in part.parameters() if p.requires_grad]
 
     def reset(self) -> None:
         """Clear the action queue: the next select_action plans anew."""
@@ -73,7 +75,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
 
     def update(self) -> None:
         """Called by lerobot-train after every optimizer step: keep the EMA weights used for sampling."""
-        self.planner.world_model.update_ema()
+        if "world_model" in self.config.train_parts:
+            self.planner.world_model.update_ema()
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         cfg = self.config
@@ -92,14 +95,16 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         frames = prepare_frames(images[:, :k1], cfg.image_size)  # (B, K+1, C, S, S) in [-1, 1]; goal frame dropped
         first, future = frames[:, 0], frames[:, 1:].transpose(1, 2)  # (B, C, S, S), (B, C, K, S, S)
         tasks, components = self._tasks_and_components(batch, images.shape[0])
-        low_res = low_res_condition(future, cfg.cascade_resolutions[cfg.cascade_stage - 1]) if cfg.is_super_resolution else None
-        diffusion_loss, info = self.planner.world_model.loss(future, first, tasks, components, goals=goals, low_res=low_res)
-
-        states = self._require(batch, OBS_STATE)[:, :k1]
-        actions = self._require(batch, ACTION)
-        idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"))
-        loss = diffusion_loss + cfg.idm_loss_weight * idm_loss
-        info["idm_loss"] = idm_loss.item()
+        loss, info = frames.new_zeros(()), {}
+        if "world_model" in cfg.train_parts:
+            low_res = low_res_condition(future, cfg.cascade_resolutions[cfg.cascade_stage - 1]) if cfg.is_super_resolution else None
+            loss, info = self.planner.world_model.loss(future, first, tasks, components, goals=goals, low_res=low_res)
+        if "inverse_dynamics" in cfg.train_parts:
+            states = self._require(batch, OBS_STATE)[:, :k1]
+            actions = self._require(batch, ACTION)
+            idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"))
+            loss = loss + cfg.idm_loss_weight * idm_loss
+            info["idm_loss"] = idm_loss.item()
         return loss, info
 
     @torch.no_grad()

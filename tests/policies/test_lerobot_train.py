@@ -41,3 +41,33 @@ def test_reloaded_checkpoint_is_identical_and_acts_for_a_batch_of_two(trained_ch
     action = post(policy.select_action(pre(obs)))
     assert action.shape == (2, 4)
     assert torch.isfinite(action).all()
+
+
+@pytest.mark.slow
+def test_a_second_stage_trains_only_the_inverse_dynamics_of_a_checkpoint(trained_checkpoint, synthetic_dataset, tmp_path):
+    """`--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]` through lerobot-train: the world
+    model (and its EMA) come out bit-identical, the inverse dynamics changed."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from safetensors.torch import load_file
+
+    out = tmp_path / "idm_stage"
+    cmd = [str(Path(sys.executable).with_name("lerobot-train")), f"--policy.path={trained_checkpoint}",
+           "--policy.train_parts=[inverse_dynamics]", "--policy.device=cpu", "--policy.push_to_hub=false",
+           "--dataset.repo_id=local/synthetic", f"--dataset.root={synthetic_dataset}", "--dataset.video_backend=pyav",
+           f"--output_dir={out}", "--steps=3", "--batch_size=2", "--save_freq=3", "--log_freq=1", "--num_workers=0",
+           "--wandb.enable=false"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=900)
+    assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-4000:])
+    assert "idm_loss" in proc.stdout + proc.stderr and "diffusion_loss" not in proc.stdout + proc.stderr
+    before = load_file(trained_checkpoint / "model.safetensors")
+    after = load_file(out / "checkpoints" / "000003" / "pretrained_model" / "model.safetensors")
+    assert set(before) == set(after)
+    world = [k for k in before if k.startswith("planner.world_model.")]
+    idm = [k for k in before if k.startswith("planner.inverse_dynamics.")]
+    assert world and idm
+    assert all(torch.equal(before[k], after[k]) for k in world)
+    assert any(not torch.equal(before[k], after[k]) for k in idm)

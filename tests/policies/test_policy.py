@@ -50,6 +50,32 @@ def test_forward_reports_both_losses_and_backpropagates():
     assert torch.isfinite(loss)
 
 
+def test_train_parts_inverse_dynamics_only_never_runs_the_world_model(monkeypatch):
+    policy = make_policy(train_parts=("inverse_dynamics",))
+    wm = policy.planner.world_model
+    monkeypatch.setattr(wm, "loss", lambda *a, **k: pytest.fail("the world model ran"))
+    monkeypatch.setattr(wm, "update_ema", lambda: pytest.fail("EMA updated for an untrained world model"))
+    pre, _ = make_robodreamer_pre_post_processors(policy.config)
+    loss, info = policy(pre(training_batch(policy)))
+    loss.backward()
+    policy.update()
+    assert set(info) == {"idm_loss"} and loss.item() == pytest.approx(info["idm_loss"])
+    optimised = {id(p) for p in policy.get_optim_params()}
+    assert optimised == {id(p) for p in policy.planner.inverse_dynamics.parameters()}
+    assert all(p.grad is None for p in wm.parameters())
+
+
+def test_train_parts_world_model_only_skips_the_idm_and_bad_parts_are_named():
+    policy = make_policy(train_parts=("world_model",))
+    pre, _ = make_robodreamer_pre_post_processors(policy.config)
+    _, info = policy(pre(training_batch(policy)))
+    assert "diffusion_loss" in info and "idm_loss" not in info
+    assert not {id(p) for p in policy.get_optim_params()} & {id(p) for p in policy.planner.inverse_dynamics.parameters()}
+    for bad in ((), ("idm",)):
+        with pytest.raises(ValueError, match="train_parts"):
+            make_policy(train_parts=bad)
+
+
 def test_padded_actions_do_not_count_in_the_idm_loss():
     policy = make_policy()
     batch = training_batch(policy)
