@@ -59,6 +59,11 @@ def checkpoint_dir(out: Path, method: str, seed: int, step: int | None = None) -
     return out / "train" / f"{method}_s{seed}" / "checkpoints" / name / "pretrained_model"
 
 
+def eval_step(recipe: dict, row: dict) -> int | None:
+    """The checkpoint a row evaluates: its method's ``checkpoint_step``, else the recipe's eval one."""
+    return recipe["methods"][row["method"]].get("checkpoint_step", recipe["eval"].get("checkpoint_step"))
+
+
 def eval_instructions(recipe: dict, split: str) -> list[str]:
     """The first `instructions_per_set` instructions of a split, taken every k-th so templates stay mixed."""
     from lerobot_robodreamer.envs.split import load_split
@@ -82,20 +87,31 @@ def cmd_demos(recipe: dict, out: Path, args) -> None:
 
 
 def cmd_train(recipe: dict, out: Path, args) -> None:
+    """lerobot-train for one method and seed. A method with ``init_from`` is a second stage: it starts from
+    that method's checkpoint (same seed, ``init_from.step``) with ``--policy.path`` and its own flags, steps
+    and batch size (e.g. the inverse dynamics alone, ``--policy.train_parts=[inverse_dynamics]``)."""
     t, m = recipe["train"], recipe["methods"][args.method]
     data = Path(args.data) if args.data else out / "data"
     run_dir = out / "train" / f"{args.method}_s{args.seed}"
-    flags = [f"--policy.type={m['type']}", *t["common"], *(t["robodreamer_common"] if m["type"] == "robodreamer" else []),
-             *m["flags"], "--dataset.repo_id=local/robodreamer_tabletop", f"--dataset.root={data}", f"--output_dir={run_dir}",
-             f"--steps={args.steps or t['steps']}", f"--batch_size={t['batch_size']}", f"--save_freq={t.get('save_freq', t['steps'])}",
-             f"--seed={args.seed}"]
+    init = m.get("init_from")
+    if init:
+        source = checkpoint_dir(out, init["method"], args.seed, init["step"])
+        if not (source / "model.safetensors").is_file():
+            raise SystemExit(f"{args.method} starts from {source}, which does not exist: train {init['method']} (seed {args.seed}) first")
+        policy = [f"--policy.path={source}"]
+    else:
+        policy = [f"--policy.type={m['type']}", *(t["robodreamer_common"] if m["type"] == "robodreamer" else [])]
+    steps = args.steps or m.get("steps", t["steps"])
+    flags = [*policy, *t["common"], *m["flags"], "--dataset.repo_id=local/robodreamer_tabletop", f"--dataset.root={data}",
+             f"--output_dir={run_dir}", f"--steps={steps}", f"--batch_size={m.get('batch_size', t['batch_size'])}",
+             f"--save_freq={m.get('save_freq', t.get('save_freq', steps))}", f"--seed={args.seed}"]
     (out / "train").mkdir(parents=True, exist_ok=True)
     run([str(BIN / "lerobot-train"), *flags], out, out / "train" / f"{args.method}_s{args.seed}.log")
 
 
 def cmd_eval(recipe: dict, out: Path, args) -> None:
     row, e = recipe["rows"][args.row], recipe["eval"]
-    ckpt = checkpoint_dir(out, row["method"], args.seed, e.get("checkpoint_step"))
+    ckpt = checkpoint_dir(out, row["method"], args.seed, eval_step(recipe, row))
     results = {}
     for split in e["sets"]:
         eval_dir = out / "eval" / f"{args.row}_s{args.seed}" / split
@@ -138,7 +154,7 @@ def cmd_align(recipe: dict, out: Path, args) -> None:
     from lerobot_robodreamer.envs.tasks import parse_task
 
     row, e = recipe["rows"][args.row], recipe["eval"]
-    ckpt = checkpoint_dir(out, row["method"], args.seed, e.get("checkpoint_step"))
+    ckpt = checkpoint_dir(out, row["method"], args.seed, eval_step(recipe, row))
     policy = RoboDreamerPolicy.from_pretrained(ckpt).eval()
     for flag in row["eval_flags"]:  # the row's composition, e.g. --policy.plan_with=[language,goal_image]
         if flag.startswith("--policy.plan_with="):
@@ -219,7 +235,7 @@ def cmd_ship(recipe: dict, out: Path, args) -> None:
     import shutil
 
     row, e = recipe["rows"][args.row], recipe["eval"]
-    src = checkpoint_dir(out, row["method"], args.seed, e.get("checkpoint_step"))
+    src = checkpoint_dir(out, row["method"], args.seed, eval_step(recipe, row))
     dest = REPO / "checkpoints" / f"robodreamer_tabletop_{Path(args.recipe).stem}"
     if dest.exists():
         shutil.rmtree(dest)

@@ -106,3 +106,27 @@ def test_recipe_flags_parse_into_the_policy_configs(recipe_path):
         for row in recipe["rows"].values():  # the eval-time overrides of this method's rows parse too
             if row["method"] == name:
                 draccus.parse(cls, args=args + [f.replace("--policy.", "--", 1) for f in row["eval_flags"] if f.startswith("--policy.")])
+
+
+def test_a_second_stage_method_starts_from_its_first_stage_checkpoint(results, tmp_path, monkeypatch):
+    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
+    stage2 = {name: m for name, m in recipe["methods"].items() if "init_from" in m}
+    assert {"robodreamer_idm", "monolithic_idm", "image_bc_more"} <= set(stage2)
+    commands = []
+    monkeypatch.setattr(results, "run", lambda cmd, out, log: commands.append(cmd))
+
+    class Args:
+        method, seed, steps, data = "robodreamer_idm", 3, None, None
+
+    with pytest.raises(SystemExit, match="robodreamer_s3"):  # no first stage yet: says which one to train
+        results.cmd_train(recipe, tmp_path, Args)
+    source = results.checkpoint_dir(tmp_path, "robodreamer", 3, 1000)
+    source.mkdir(parents=True)
+    (source / "model.safetensors").write_bytes(b"")
+    results.cmd_train(recipe, tmp_path, Args)
+    flags = commands[-1][1:]
+    assert f"--policy.path={source}" in flags and not any(f.startswith("--policy.type") for f in flags)
+    assert "--policy.train_parts=[inverse_dynamics]" in flags and "--batch_size=64" in flags and "--steps=1000" in flags
+    assert not any(f.startswith("--policy.unet_channels") or f.startswith("--policy.image_size") for f in flags)  # from the checkpoint
+    row = recipe["rows"]["a2_robodreamer_idm"]
+    assert results.eval_step(recipe, row) == recipe["methods"]["robodreamer_idm"]["checkpoint_step"]

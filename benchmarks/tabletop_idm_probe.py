@@ -1,0 +1,135 @@
+"""What frame stride lets the inverse dynamics act from a perfect plan? IDMs trained alone, run on oracle plans.
+
+    python benchmarks/tabletop_idm_probe.py --strides 8 4 2 --samples 16000 128000 \
+        --out benchmarks/results/tabletop_idm_probe_cpu.json
+
+`tabletop_oracle_plans.py` showed the CPU recipe's inverse dynamics failing even on the expert's own
+future frames. This probe trains only `InverseDynamicsModel`s (the policy's class and backbone, the
+policy's loss `RoboDreamerPlanner.inverse_dynamics_loss`, the recipe's demonstrations and image size)
+for each frame stride and sample budget, plugs each into the shipped checkpoint in place of its own
+(so the pre/post-processors and their dataset statistics are the same), and runs it closed loop on
+oracle plans with re-planning every `stride` steps. Training it alone is cheap: the U-Net is not run.
+The frames are preloaded (13 k at 64x64 fit in memory), so the cost is the IDM itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from tabletop_oracle_plans import results_module, run_episode  # noqa: E402
+
+
+def load_demos(root: Path, image_size: int) -> dict:
+    """The dataset as tensors: frames (N, 3, S, S) in [-1, 1], state (N, 4), action (N, 4), episode (N,)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_robodreamer.planner import prepare_frames
+
+    ds = LeRobotDataset("local/robodreamer_tabletop", root=root)
+    hf = ds.hf_dataset.with_format("torch")  # images come as (3, H, W) uint8 in this format, not LeRobot's float
+    images = torch.stack([row["observation.image"] for row in hf]).float() / 255  # (N, 3, H, W) in [0, 1]
+    frames = torch.cat([prepare_frames(images[i : i + 512], image_size) for i in range(0, len(images), 512)])
+    return {"frames": frames, "state": torch.stack(list(hf["observation.state"])).float(),
+            "action": torch.stack(list(hf["action"])).float(), "episode": torch.as_tensor(hf["episode_index"]),
+            "stats": {k: {s: torch.as_tensor(ds.meta.stats[k][s]).float() for s in ("mean", "std")} for k in ("observation.state", "action")}}
+
+
+def train_idm(demos: dict, stride: int, samples: int, batch_size: int, lr: float, backbone: str, seed: int):
+    """One IDM on pairs (t, t+stride) of the same episode -> the `stride` actions between them (normalised)."""
+    from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
+    from lerobot_robodreamer.planner import RoboDreamerPlanner
+
+    torch.manual_seed(seed)
+    ep = demos["episode"]
+    n = len(ep)
+    starts = torch.arange(n - stride)
+    starts = starts[ep[starts + stride] == ep[starts]]  # the whole window inside one episode
+    st, ac = demos["stats"]["observation.state"], demos["stats"]["action"]
+    state = (demos["state"] - st["mean"]) / st["std"]
+    action = (demos["action"] - ac["mean"]) / ac["std"]
+    idm = InverseDynamicsModel(state_dim=state.shape[1], action_dim=action.shape[1], actions_per_pair=stride, backbone=backbone)
+    planner = RoboDreamerPlanner(world_model=None, inverse_dynamics=idm, frame_stride=stride)
+    opt = torch.optim.AdamW(idm.parameters(), lr=lr)
+    steps = max(1, samples // batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.05)
+    offsets = torch.arange(stride)
+    losses = []
+    for _ in range(steps):
+        t = starts[torch.randint(len(starts), (batch_size,))]
+        frames = torch.stack([demos["frames"][t], demos["frames"][t + stride]], dim=1)  # (B, 2, 3, S, S)
+        states = torch.stack([state[t], state[t + stride]], dim=1)
+        loss = planner.inverse_dynamics_loss(frames, states, action[t[:, None] + offsets], None)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(loss.item())
+    return idm.eval(), float(np.mean(losses[-max(1, steps // 10):]))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", type=Path, default=REPO / "checkpoints" / "robodreamer_tabletop_cpu")
+    ap.add_argument("--data", type=Path, default=REPO / "outputs" / "results" / "cpu" / "data")
+    ap.add_argument("--recipe", default="cpu")
+    ap.add_argument("--strides", type=int, nargs="+", default=[8, 4, 2])
+    ap.add_argument("--samples", type=int, nargs="+", default=[16000], help="training samples per IDM (16 k = the recipe's 1000 x 16)")
+    ap.add_argument("--batch-size", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--sets", nargs="+", default=["test_unseen"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+
+    import lerobot_policy_robodreamer  # noqa: F401
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    tr = results_module()
+    recipe = tr.load_recipe(args.recipe)
+    e = recipe["eval"]
+    policy = RoboDreamerPolicy.from_pretrained(args.checkpoint).eval()
+    cfg = policy.config
+    pre, post = make_pre_post_processors(cfg, pretrained_path=str(args.checkpoint))
+    obs_size = cfg.image_features[cfg.camera_key].shape[-1]
+    start = time.time()
+    demos = load_demos(args.data, cfg.image_size)
+    print(f"loaded {len(demos['episode'])} frames in {time.time() - start:.0f} s", flush=True)
+    report = {"checkpoint": str(args.checkpoint), "data": str(args.data), "image_size": cfg.image_size,
+              "backbone": cfg.idm_backbone, "batch_size": args.batch_size, "lr": args.lr, "seed": args.seed,
+              "command": " ".join(["python", *sys.argv]), "runs": []}
+    for samples in args.samples:
+        for stride in args.strides:
+            start = time.time()
+            idm, loss = train_idm(demos, stride, samples, args.batch_size, args.lr, cfg.idm_backbone, args.seed)
+            train_s = time.time() - start
+            policy.planner.inverse_dynamics, policy.planner.frame_stride = idm, stride
+            cfg.frame_stride, cfg.replan_every, cfg.plan_frames = stride, stride, 1  # one oracle frame per re-plan
+            run = {"stride": stride, "samples": samples, "final_loss": loss, "train_seconds": round(train_s, 1), "sets": {}}
+            for split in args.sets:
+                episodes = [run_episode(policy, pre, post, text, e["seed"] + k, "oracle", obs_size)
+                            for text in tr.eval_instructions(recipe, split) for k in range(e["episodes_per_instruction"])]
+                wins = sum(x["success"] for x in episodes)
+                run["sets"][split] = {"success": tr.rate(wins, len(episodes)),
+                                      "progress": tr.mean_ci([x["best_progress"] for x in episodes]), "episodes": episodes}
+                print(f"stride {stride} samples {samples}: loss {loss:.3f} ({train_s:.0f} s) {split} oracle-plan success "
+                      f"{wins}/{len(episodes)} progress {run['sets'][split]['progress']['mean']:.2f}", flush=True)
+            report["runs"].append(run)
+            if args.out:  # after every run: a long probe keeps what it measured
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                args.out.write_text(json.dumps(report, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
