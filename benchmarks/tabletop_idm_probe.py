@@ -55,8 +55,8 @@ def train_idm(demos: dict, stride: int, samples: int, batch_size: int, lr: float
     starts = torch.arange(n - stride)
     starts = starts[ep[starts + stride] == ep[starts]]  # the whole window inside one episode
     st, ac = demos["stats"]["observation.state"], demos["stats"]["action"]
-    state = (demos["state"] - st["mean"]) / st["std"]
-    action = (demos["action"] - ac["mean"]) / ac["std"]
+    state = (demos["state"] - st["mean"]) / (st["std"] + 1e-8)  # LeRobot's MEAN_STD normalisation, eps included
+    action = (demos["action"] - ac["mean"]) / (ac["std"] + 1e-8)
     idm = InverseDynamicsModel(state_dim=state.shape[1], action_dim=action.shape[1], actions_per_pair=stride, backbone=backbone)
     planner = RoboDreamerPlanner(world_model=None, inverse_dynamics=idm, frame_stride=stride)
     opt = torch.optim.AdamW(idm.parameters(), lr=lr)
