@@ -240,9 +240,17 @@ def cmd_ship(recipe: dict, out: Path, args) -> None:
     if dest.exists():
         shutil.rmtree(dest)
     shutil.copytree(src, dest)
-    log = (out / "train" / f"{row['method']}_s{args.seed}.log").read_text(errors="replace").replace("\r", "\n")
-    keep = [line[line.find("INFO"):] if "INFO" in line else line for line in log.splitlines()
-            if line.strip() and ("INFO" in line or not line.lstrip().startswith("Training:"))]
+    stages, method = [], row["method"]
+    while method:  # a second stage's log follows its first stage's
+        stages.insert(0, method)
+        method = recipe["methods"][method].get("init_from", {}).get("method")
+    keep = []
+    for k, method in enumerate(stages, 1):
+        log = (out / "train" / f"{method}_s{args.seed}.log").read_text(errors="replace").replace("\r", "\n")
+        if len(stages) > 1:
+            keep.append(f"# stage {k} of {len(stages)}: method {method!r} of the {Path(args.recipe).stem} recipe")
+        keep += [line[line.find("INFO"):] if "INFO" in line else line for line in log.splitlines()
+                 if line.strip() and ("INFO" in line or not line.lstrip().startswith("Training:"))]
     (dest / "training_log.txt").write_text("\n".join(keep) + "\n")
     shutil.copy(out / "eval" / f"{args.row}_s{args.seed}" / e["sets"][0] / "eval_info.json", dest / "eval_info.json")
     for name in ("train_config.json", "eval_info.json"):  # no paths of the machine that trained it
