@@ -12,6 +12,11 @@ from its eval seed), the policy acts as in lerobot-eval (pre-processor, action q
   comparable with lerobot-eval's numbers for the same checkpoint);
 - ``expert``: the expert's own actions, no learning at all (the benchmark's ceiling, 100 % by design).
 Reports success (95 % Wilson) and best progress per set. Not a method of the paper; a diagnostic.
+
+``--plan-error`` also scores the checkpoint's first plan of every episode against the oracle plan from the
+same state: mean squared error per plan frame ([-1, 1] pixels), over the whole frame and over the pixels
+the oracle changes (where the motion is), next to the same error of a no-change plan (the current frame
+repeated). A video model that learned the dynamics beats the no-change plan on the changed pixels.
 """
 
 from __future__ import annotations
@@ -82,12 +87,46 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
             del policy.planner.world_model.sample  # back to the real method
 
 
+def plan_error(policy, pre, text: str, seed: int, image_size: int) -> dict:
+    """The first plan of an episode vs the oracle plan: MSE per frame, all pixels and the oracle's changed ones."""
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.oracle import ExpertLookahead
+    from lerobot_robodreamer.planner import prepare_frames
+
+    cfg = policy.config
+    env = RoboDreamerTabletopEnv(task=text, image_size=image_size)
+    try:
+        obs, _ = env.reset(seed=seed)
+        oracle = ExpertLookahead(env)
+        oracle.reset()
+        target = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)[0]  # (3, T, S, S)
+        frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
+        batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
+        cfg.save_predicted_video = True
+        policy.reset()
+        policy.select_action(batch, generator=torch.Generator().manual_seed(seed))
+        plan = policy.last_predicted_latents[0].float()  # (3, T, S, S) in [-1, 1]
+        still = prepare_frames(frame, cfg.image_size)[:, None].expand_as(target)  # the no-change plan
+        moved = (target - still).abs().amax(0, keepdim=True) > 0.1  # (1, T, S, S): where the oracle changes
+        out = {"instruction": text, "seed": seed}
+        for name, video in (("model", plan), ("no_change", still)):
+            err = (video - target).pow(2)  # (3, T, S, S)
+            out[name] = {"mse": err.mean(dim=(0, 2, 3)).tolist(),
+                         "mse_changed": [(err[:, t][moved[:, t].expand(3, -1, -1)].mean().item() if moved[:, t].any() else None)
+                                         for t in range(err.shape[1])]}
+        return out
+    finally:
+        env.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", type=Path, default=REPO / "checkpoints" / "robodreamer_tabletop_cpu")
-    ap.add_argument("--plans", nargs="+", choices=["oracle", "model", "expert"], default=["oracle", "expert"])
+    ap.add_argument("--plans", nargs="*", choices=["oracle", "model", "expert"], default=["oracle", "expert"],
+                    help="closed-loop runs; none (--plans with no value) for --plan-error alone")
     ap.add_argument("--recipe", default="cpu", help="its eval section gives the instructions, episodes and seed")
     ap.add_argument("--episodes-per-instruction", type=int, default=None, help="override the recipe's")
+    ap.add_argument("--plan-error", action="store_true", help="also score each episode's first plan against the oracle plan")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
@@ -121,6 +160,19 @@ def main() -> None:
             print(f"{plans:>6} {split:<12} success {wins}/{len(episodes)}  "
                   f"progress {per_set[split]['progress']['mean']:.2f}  ({per_set[split]['seconds']} s)", flush=True)
         report["plans"][plans] = per_set
+    if args.plan_error:
+        report["plan_error"] = {}
+        for split in e["sets"]:
+            rows = [plan_error(policy, pre, text, e["seed"] + k, image_size)
+                    for text in tr.eval_instructions(recipe, split) for k in range(n)]
+            summary = {}
+            for name in ("model", "no_change"):
+                for measure in ("mse", "mse_changed"):
+                    per_frame = list(zip(*[r[name][measure] for r in rows]))
+                    summary[f"{name}_{measure}"] = [float(np.mean([v for v in f if v is not None])) for f in per_frame]
+            report["plan_error"][split] = {"per_frame": summary, "episodes": rows}
+            print(f"plan error {split}: changed-pixel MSE per frame, model "
+                  f"{[round(v, 3) for v in summary['model_mse_changed']]} vs no-change {[round(v, 3) for v in summary['no_change_mse_changed']]}", flush=True)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2) + "\n")
