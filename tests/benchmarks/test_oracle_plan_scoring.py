@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
+
+from bench_scripts import load_benchmark
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
@@ -14,11 +14,7 @@ SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
 
 @pytest.fixture(scope="module")
 def oracle_plans():
-    spec = importlib.util.spec_from_file_location("tabletop_oracle_plans", REPO / "benchmarks" / "tabletop_oracle_plans.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["tabletop_oracle_plans"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("tabletop_oracle_plans")
 
 
 def test_a_still_plan_scores_like_the_no_change_reference(oracle_plans):

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import draccus
 import pytest
+
+from bench_scripts import load_benchmark
 
 REPO = Path(__file__).resolve().parents[2]
 RECIPES = sorted((REPO / "benchmarks" / "recipes").glob("*.json"))
@@ -16,11 +16,7 @@ RECIPES = sorted((REPO / "benchmarks" / "recipes").glob("*.json"))
 
 @pytest.fixture(scope="module")
 def results():
-    spec = importlib.util.spec_from_file_location("tabletop_results", REPO / "benchmarks" / "tabletop_results.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["tabletop_results"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("tabletop_results")
 
 
 def test_wilson_interval_matches_known_values(results):
