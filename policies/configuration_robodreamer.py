@@ -156,7 +156,7 @@ class RoboDreamerConfig(PreTrainedConfig):
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
-    # trains the inverse dynamics further without running the U-Net (about 10x cheaper per step on a CPU):
+    # trains the inverse dynamics further without running the U-Net (about 10x cheaper per sample on a CPU):
     # the oracle-plan diagnostic found the joint run's IDM failing first in the CPU recipe (docs/results.md).
     train_parts: tuple[str, ...] = TRAIN_PARTS
 

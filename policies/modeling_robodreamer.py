@@ -90,13 +90,13 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 f"future frames every {cfg.frame_stride} steps{goal}). Got {tuple(images.shape)}."
             )
         self._check_image_shape(key, images.shape[-3:])
-        goals = self._goal_inputs(batch, required=True)
         k1 = cfg.plan_frames + 1
         frames = prepare_frames(images[:, :k1], cfg.image_size)  # (B, K+1, C, S, S) in [-1, 1]; goal frame dropped
-        first, future = frames[:, 0], frames[:, 1:].transpose(1, 2)  # (B, C, S, S), (B, C, K, S, S)
-        tasks, components = self._tasks_and_components(batch, images.shape[0])
         loss, info = frames.new_zeros(()), {}
-        if "world_model" in cfg.train_parts:
+        if "world_model" in cfg.train_parts:  # an IDM-only stage needs neither goals nor instructions
+            goals = self._goal_inputs(batch, required=True)
+            first, future = frames[:, 0], frames[:, 1:].transpose(1, 2)  # (B, C, S, S), (B, C, K, S, S)
+            tasks, components = self._tasks_and_components(batch, images.shape[0])
             low_res = low_res_condition(future, cfg.cascade_resolutions[cfg.cascade_stage - 1]) if cfg.is_super_resolution else None
             loss, info = self.planner.world_model.loss(future, first, tasks, components, goals=goals, low_res=low_res)
         if "inverse_dynamics" in cfg.train_parts:
