@@ -127,6 +127,8 @@ def main() -> None:
     ap.add_argument("--recipe", default="cpu", help="its eval section gives the instructions, episodes and seed")
     ap.add_argument("--episodes-per-instruction", type=int, default=None, help="override the recipe's")
     ap.add_argument("--plan-error", action="store_true", help="also score each episode's first plan against the oracle plan")
+    ap.add_argument("--guidance-scale", type=float, default=None, help="override the checkpoint's (a sampler sweep)")
+    ap.add_argument("--inference-steps", type=int, default=None, help="DDIM steps; override the checkpoint's")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
@@ -142,11 +144,16 @@ def main() -> None:
     torch.manual_seed(0)
     policy = RoboDreamerPolicy.from_pretrained(args.checkpoint).eval()
     policy.config.plan_with = ("language",)
+    if args.guidance_scale is not None:  # read by the sampler at every plan, so no rebuild is needed
+        policy.config.guidance_scale = args.guidance_scale
+    if args.inference_steps is not None:
+        policy.config.num_inference_steps = args.inference_steps
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
     image_size = policy.config.image_features[policy.config.camera_key].shape[-1]
     report = {"checkpoint": str(args.checkpoint.resolve().relative_to(REPO)) if args.checkpoint.resolve().is_relative_to(REPO) else str(args.checkpoint),
               "recipe": args.recipe, "episodes_per_instruction": n, "seed": e["seed"],
-              "command": " ".join(["python", *sys.argv]), "plans": {}}
+              "command": " ".join(["python", *sys.argv]), "guidance_scale": policy.config.guidance_scale,
+              "num_inference_steps": policy.config.num_inference_steps, "plans": {}}
     for plans in args.plans:
         per_set = {}
         for split in e["sets"]:

@@ -89,7 +89,9 @@ def cmd_demos(recipe: dict, out: Path, args) -> None:
 def cmd_train(recipe: dict, out: Path, args) -> None:
     """lerobot-train for one method and seed. A method with ``init_from`` is a second stage: it starts from
     that method's checkpoint (same seed, ``init_from.step``) with ``--policy.path`` and its own flags, steps
-    and batch size (e.g. the inverse dynamics alone, ``--policy.train_parts=[inverse_dynamics]``)."""
+    and batch size (e.g. the inverse dynamics alone, ``--policy.train_parts=[inverse_dynamics]``). Its
+    ``seed_offset`` is added to lerobot-train's ``--seed``: a stage that continues the same part at the same
+    batch size would otherwise replay the first stage's sample order and noise draws exactly."""
     t, m = recipe["train"], recipe["methods"][args.method]
     data = Path(args.data) if args.data else out / "data"
     run_dir = out / "train" / f"{args.method}_s{args.seed}"
@@ -104,7 +106,7 @@ def cmd_train(recipe: dict, out: Path, args) -> None:
     steps = args.steps or m.get("steps", t["steps"])
     flags = [*policy, *t["common"], *m["flags"], "--dataset.repo_id=local/robodreamer_tabletop", f"--dataset.root={data}",
              f"--output_dir={run_dir}", f"--steps={steps}", f"--batch_size={m.get('batch_size', t['batch_size'])}",
-             f"--save_freq={m.get('save_freq', t.get('save_freq', steps))}", f"--seed={args.seed}"]
+             f"--save_freq={m.get('save_freq', t.get('save_freq', steps))}", f"--seed={args.seed + m.get('seed_offset', 0)}"]
     (out / "train").mkdir(parents=True, exist_ok=True)
     run([str(BIN / "lerobot-train"), *flags], out, out / "train" / f"{args.method}_s{args.seed}.log")
 

@@ -126,3 +126,31 @@ def test_a_second_stage_method_starts_from_its_first_stage_checkpoint(results, t
     assert not any(f.startswith("--policy.unet_channels") or f.startswith("--policy.image_size") for f in flags)  # from the checkpoint
     row = recipe["rows"]["a2_robodreamer_idm"]
     assert results.eval_step(recipe, row) == recipe["methods"]["robodreamer_idm"]["checkpoint_step"]
+
+
+def test_a_third_stage_chains_on_the_second_and_draws_a_new_sample_order(results, tmp_path, monkeypatch):
+    """robodreamer_wm continues the world model from the IDM stage's checkpoint. Same seed identity (the
+    run folder is still ``_s3``) but a shifted lerobot-train seed, so it does not replay stage one's batches."""
+    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
+    commands = []
+    monkeypatch.setattr(results, "run", lambda cmd, out, log: commands.append(cmd))
+
+    class Args:
+        method, seed, steps, data = "robodreamer_wm", 3, None, None
+
+    with pytest.raises(SystemExit, match="robodreamer_idm_s3"):  # starts from stage two, not stage one
+        results.cmd_train(recipe, tmp_path, Args)
+    source = results.checkpoint_dir(tmp_path, "robodreamer_idm", 3, 1000)
+    source.mkdir(parents=True)
+    (source / "model.safetensors").write_bytes(b"")
+    results.cmd_train(recipe, tmp_path, Args)
+    flags = commands[-1][1:]
+    offset = recipe["methods"]["robodreamer_wm"]["seed_offset"]
+    assert offset and f"--seed={3 + offset}" in flags and "--seed=3" not in flags
+    assert f"--policy.path={source}" in flags and "--policy.train_parts=[world_model]" in flags
+    assert f"--output_dir={tmp_path / 'train' / 'robodreamer_wm_s3'}" in flags
+    Args.method = "robodreamer_idm"  # a method without an offset keeps the plain seed
+    (results.checkpoint_dir(tmp_path, "robodreamer", 3, 1000)).mkdir(parents=True)
+    (results.checkpoint_dir(tmp_path, "robodreamer", 3, 1000) / "model.safetensors").write_bytes(b"")
+    results.cmd_train(recipe, tmp_path, Args)
+    assert "--seed=3" in commands[-1]
