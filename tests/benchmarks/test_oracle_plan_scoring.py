@@ -32,3 +32,31 @@ def test_a_still_plan_scores_like_the_no_change_reference(oracle_plans):
     assert row["model"]["mse"] == pytest.approx(row["no_change"]["mse"], abs=1e-6)
     assert row["model"]["mse_changed"] == pytest.approx(row["no_change"]["mse_changed"], abs=1e-6)
     assert all(v is not None and v > 0.01 for v in row["no_change"]["mse_changed"])  # the oracle plan shows motion
+
+
+def test_the_sampler_overrides_reach_the_sampler_and_the_report(oracle_plans, tmp_path, monkeypatch):
+    """`--guidance-scale` / `--inference-steps` (the sampler sweep) change what the DDIM sampler runs with."""
+    import json
+    import sys
+
+    import lerobot_robodreamer.world_model as world_model
+
+    seen = []
+    real = world_model.VideoSampler
+
+    def recording(scheduler, num_inference_steps, guidance_scale, *a, **k):
+        seen.append((num_inference_steps, guidance_scale))
+        return real(scheduler, num_inference_steps, guidance_scale, *a, **k)
+
+    monkeypatch.setattr(world_model, "VideoSampler", recording)
+    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
+    recipe["eval"].update(sets=["test_unseen"], instructions_per_set=1, episodes_per_instruction=1)
+    (tmp_path / "one.json").write_text(json.dumps(recipe))
+    out = tmp_path / "report.json"
+    monkeypatch.setattr(sys, "argv", ["tabletop_oracle_plans.py", "--checkpoint", str(SHIPPED), "--recipe", str(tmp_path / "one.json"),
+                                      "--plans", "--plan-error", "--guidance-scale", "1.5", "--inference-steps", "3", "--out", str(out)])
+    oracle_plans.main()
+    assert seen == [(3, 1.5)]  # one episode, one plan, with the overrides
+    report = json.loads(out.read_text())
+    assert (report["guidance_scale"], report["num_inference_steps"]) == (1.5, 3)
+    assert len(report["plan_error"]["test_unseen"]["episodes"]) == 1
