@@ -369,13 +369,13 @@ def plot(report: dict, sets: list[str], folder: Path, name: str) -> None:
                      "best progress (%, 100 = success)", "partial credit, bars: 95% normal"),
     }
     for measure, (value, ylabel, note) in measures.items():
-        fig, ax = plt.subplots(figsize=(8, 3.5))
+        fig, ax = plt.subplots(figsize=(max(8, 0.7 * len(rows) + 2), 4.5))  # wider as stages add rows
         width = 0.8 / len(sets)
         for k, split in enumerate(sets):
             vals = [value(r["pooled"][split]) if split in r["pooled"] else (0, [0, 0]) for r in rows]
             err = [[100 * (v - ci[0]) for v, ci in vals], [100 * (ci[1] - v) for v, ci in vals]]
             ax.bar([i + k * width for i in range(len(rows))], [100 * v for v, _ in vals], width, yerr=err, capsize=3, label=split)
-        ax.set_xticks([i + width * (len(sets) - 1) / 2 for i in range(len(rows))], [r["label"] for r in rows], rotation=15, ha="right", fontsize=7)
+        ax.set_xticks([i + width * (len(sets) - 1) / 2 for i in range(len(rows))], [r["label"] for r in rows], rotation=30, ha="right", fontsize=7)
         ax.set_ylabel(ylabel)
         ax.set_ylim(0, 100)
         ax.legend()
@@ -388,7 +388,7 @@ def plot(report: dict, sets: list[str], folder: Path, name: str) -> None:
     if not aligned:
         return
     relations = sorted({rel for r in aligned for s in r["alignment"].values() for rel in s["per_relation"]})
-    fig, ax = plt.subplots(figsize=(9, 3.5))
+    fig, ax = plt.subplots(figsize=(min(16, max(9, 0.15 * len(aligned) * len(relations) + 4)), 4.5))
     width = 0.8 / len(aligned)
     for k, r in enumerate(aligned):
         pooled = {}
@@ -401,7 +401,7 @@ def plot(report: dict, sets: list[str], folder: Path, name: str) -> None:
     ax.set_xticks([i + width * (len(aligned) - 1) / 2 for i in range(len(relations))], relations, rotation=15, ha="right", fontsize=8)
     ax.set_ylabel("plans aligned (%)")
     ax.set_ylim(0, 100)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))  # outside: one entry per row
     ax.set_title("Plan alignment per relation (colour detector on the plan's last frame; seen + unseen)")
     fig.tight_layout()
     fig.savefig(folder / f"alignment_{name}.png", dpi=120)
