@@ -8,7 +8,7 @@ world models or two sampler settings is best read paired: per episode, then aver
     python benchmarks/tabletop_plan_error_summary.py benchmarks/results/plan_error_cpu/*.json \
         --against benchmarks/results/plan_error_cpu/robodreamer_s0_step2000_w0.json
 
-prints, per report, its mean per frame on each set, and its paired difference to the no-change plan and
+prints, per report, its mean per frame on each set, its and the no-change plan's mean over episodes, and its paired difference to the no-change plan and
 to each ``--against`` report.
 """
 
@@ -53,11 +53,12 @@ def main() -> None:
         if "plan_error" not in report:
             raise SystemExit(f"{p}: no 'plan_error' section; write it with tabletop_oracle_plans.py --plan-error")
         frames = {s: " ".join(f"{v:.3f}" for v in b["per_frame"]["model_mse_changed"]) for s, b in report["plan_error"].items()}
-        model = episode_means(report)
-        vs = [("no-change", paired_difference(model, episode_means(report, "no_change")))]
+        model, still = episode_means(report), episode_means(report, "no_change")
+        vs = [("no-change", paired_difference(model, still))]
         vs += [(o.stem, paired_difference(model, episode_means(loaded[o]))) for o in args.against if o != p]
         print(f"{p.stem} (w={report.get('guidance_scale', 'as trained')}, {report.get('num_inference_steps', 'default')} DDIM steps): "
-              + "; ".join(f"{s} {f}" for s, f in frames.items()))
+              + "; ".join(f"{s} {f}" for s, f in frames.items())
+              + f"; mean over episodes {sum(model.values()) / len(model):.3f}, no-change plan {sum(still.values()) / len(still):.3f}")
         for name, d in vs:
             print(f"    - {name}: {d['mean']:+.4f} +/- {d['ci95_half']:.4f} ({d['episodes']} episodes)")
 

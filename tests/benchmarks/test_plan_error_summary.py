@@ -45,7 +45,7 @@ def test_the_command_line_prints_each_report_against_the_others(summary, tmp_pat
     monkeypatch.setattr(sys, "argv", ["x", str(a), "--against", str(b)])
     summary.main()
     out = capsys.readouterr().out
-    assert "a (w=3.0, 10 DDIM steps)" in out and "- no-change: -0.1500" in out and "- b: -0.1000" in out
+    assert "a (w=3.0, 10 DDIM steps)" in out and "mean over episodes 0.250, no-change plan 0.400" in out and "- no-change: -0.1500" in out and "- b: -0.1000" in out
     (tmp_path / "bad.json").write_text("{}")
     monkeypatch.setattr(sys, "argv", ["x", str(tmp_path / "bad.json")])
     with pytest.raises(SystemExit, match="bad.json: no 'plan_error'"):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import draccus
 import pytest
@@ -104,26 +105,40 @@ def test_recipe_flags_parse_into_the_policy_configs(recipe_path):
                 draccus.parse(cls, args=args + [f.replace("--policy.", "--", 1) for f in row["eval_flags"] if f.startswith("--policy.")])
 
 
-def test_a_second_stage_method_starts_from_its_first_stage_checkpoint(results, tmp_path, monkeypatch):
+def fake_checkpoint(results, out, method: str, seed: int, step: int = 1000):
+    """An (empty) model.safetensors where cmd_train looks for `method`'s checkpoint, as a finished stage leaves it."""
+    source = results.checkpoint_dir(out, method, seed, step)
+    source.mkdir(parents=True)
+    (source / "model.safetensors").write_bytes(b"")
+    return source
+
+
+def recorded_train(results, monkeypatch):
+    """The CPU recipe, and a cmd_train(method, seed) that records its lerobot-train command instead of running it."""
     recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
-    stage2 = {name: m for name, m in recipe["methods"].items() if "init_from" in m}
-    assert {"robodreamer_idm", "monolithic_idm", "image_bc_more"} <= set(stage2)
     commands = []
     monkeypatch.setattr(results, "run", lambda cmd, out, log: commands.append(cmd))
 
-    class Args:
-        method, seed, steps, data = "robodreamer_idm", 3, None, None
+    def train(out, method: str, seed: int) -> list[str]:
+        args = SimpleNamespace(method=method, seed=seed, steps=None, data=None)
+        results.cmd_train(recipe, out, args)
+        return commands[-1][1:]
 
+    return recipe, train
+
+
+def test_a_second_stage_method_starts_from_its_first_stage_checkpoint(results, tmp_path, monkeypatch):
+    recipe, train = recorded_train(results, monkeypatch)
+    stage2 = {name: m for name, m in recipe["methods"].items() if "init_from" in m}
+    assert {"robodreamer_idm", "monolithic_idm", "image_bc_more"} <= set(stage2)
     with pytest.raises(SystemExit, match="robodreamer_s3"):  # no first stage yet: says which one to train
-        results.cmd_train(recipe, tmp_path, Args)
-    source = results.checkpoint_dir(tmp_path, "robodreamer", 3, 1000)
-    source.mkdir(parents=True)
-    (source / "model.safetensors").write_bytes(b"")
-    results.cmd_train(recipe, tmp_path, Args)
-    flags = commands[-1][1:]
+        train(tmp_path, "robodreamer_idm", 3)
+    source = fake_checkpoint(results, tmp_path, "robodreamer", 3)
+    flags = train(tmp_path, "robodreamer_idm", 3)
     assert f"--policy.path={source}" in flags and not any(f.startswith("--policy.type") for f in flags)
     assert "--policy.train_parts=[inverse_dynamics]" in flags and "--batch_size=64" in flags and "--steps=1000" in flags
     assert not any(f.startswith("--policy.unet_channels") or f.startswith("--policy.image_size") for f in flags)  # from the checkpoint
+    assert "--seed=3" in flags  # a method without a seed_offset keeps the plain seed
     row = recipe["rows"]["a2_robodreamer_idm"]
     assert results.eval_step(recipe, row) == recipe["methods"]["robodreamer_idm"]["checkpoint_step"]
 
@@ -131,26 +146,12 @@ def test_a_second_stage_method_starts_from_its_first_stage_checkpoint(results, t
 def test_a_third_stage_chains_on_the_second_and_draws_a_new_sample_order(results, tmp_path, monkeypatch):
     """robodreamer_wm continues the world model from the IDM stage's checkpoint. Same seed identity (the
     run folder is still ``_s3``) but a shifted lerobot-train seed, so it does not replay stage one's batches."""
-    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
-    commands = []
-    monkeypatch.setattr(results, "run", lambda cmd, out, log: commands.append(cmd))
-
-    class Args:
-        method, seed, steps, data = "robodreamer_wm", 3, None, None
-
+    recipe, train = recorded_train(results, monkeypatch)
     with pytest.raises(SystemExit, match="robodreamer_idm_s3"):  # starts from stage two, not stage one
-        results.cmd_train(recipe, tmp_path, Args)
-    source = results.checkpoint_dir(tmp_path, "robodreamer_idm", 3, 1000)
-    source.mkdir(parents=True)
-    (source / "model.safetensors").write_bytes(b"")
-    results.cmd_train(recipe, tmp_path, Args)
-    flags = commands[-1][1:]
+        train(tmp_path, "robodreamer_wm", 3)
+    source = fake_checkpoint(results, tmp_path, "robodreamer_idm", 3)
+    flags = train(tmp_path, "robodreamer_wm", 3)
     offset = recipe["methods"]["robodreamer_wm"]["seed_offset"]
     assert offset and f"--seed={3 + offset}" in flags and "--seed=3" not in flags
     assert f"--policy.path={source}" in flags and "--policy.train_parts=[world_model]" in flags
     assert f"--output_dir={tmp_path / 'train' / 'robodreamer_wm_s3'}" in flags
-    Args.method = "robodreamer_idm"  # a method without an offset keeps the plain seed
-    (results.checkpoint_dir(tmp_path, "robodreamer", 3, 1000)).mkdir(parents=True)
-    (results.checkpoint_dir(tmp_path, "robodreamer", 3, 1000) / "model.safetensors").write_bytes(b"")
-    results.cmd_train(recipe, tmp_path, Args)
-    assert "--seed=3" in commands[-1]
