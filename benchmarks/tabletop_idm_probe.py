@@ -30,17 +30,22 @@ from tabletop_oracle_plans import results_module, run_episode  # noqa: E402
 
 
 def load_demos(root: Path, image_size: int) -> dict:
-    """The dataset as tensors: frames (N, 3, S, S) in [-1, 1], state (N, 4), action (N, 4), episode (N,)."""
+    """The dataset as tensors: frames (N, 3, S, S) in [-1, 1], state (N, 4), action (N, 4), episode (N,),
+    task_index (N,) into tasks (the instructions)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_robodreamer.planner import prepare_frames
 
     ds = LeRobotDataset("local/robodreamer_tabletop", root=root)
+    if ds.meta.features["observation.image"]["dtype"] != "image":
+        raise ValueError(f"{root}: observation.image is stored as {ds.meta.features['observation.image']['dtype']!r}; "
+                         "expected frames stored as images (write the demonstrations with robodreamer-make-demos --no-video).")
     hf = ds.hf_dataset.with_format("torch")  # images come as (3, H, W) uint8 in this format, not LeRobot's float
     images = torch.stack([row["observation.image"] for row in hf]).float() / 255  # (N, 3, H, W) in [0, 1]
     frames = torch.cat([prepare_frames(images[i : i + 512], image_size) for i in range(0, len(images), 512)])
     return {"frames": frames, "state": torch.stack(list(hf["observation.state"])).float(),
             "action": torch.stack(list(hf["action"])).float(), "episode": torch.as_tensor(hf["episode_index"]),
+            "task_index": torch.as_tensor(hf["task_index"]), "tasks": list(ds.meta.tasks.index),
             "stats": {k: {s: torch.as_tensor(ds.meta.stats[k][s]).float() for s in ("mean", "std")} for k in ("observation.state", "action")}}
 
 

@@ -187,22 +187,46 @@ class VideoWorldModel(nn.Module):
         if chosen is None:
             chosen = [self.sample_training_conditions(i, c, rng, available, row)
                       for row, (i, c) in enumerate(zip(instructions, components))]
-        owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)  # (M,)
-        flat = [s for row in chosen for s in row]
-        is_goal = torch.tensor([isinstance(s, GoalRef) for s in flat], dtype=torch.bool, device=device)
-        tokens, mask = self.encode_conditions([[s] for s in flat], goals=goals)  # (M, 1, L, D)
-        pred = self.denoiser.unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0],
-                                  *(c[owner] for c in context))
-        averaged = average_by_group(pred, owner, is_goal, b)  # eq. 4 / eq. 7
+        averaged = self._composed_prediction(noisy, t, first_frame, chosen, goals, context)
 
         target = training_target(self.scheduler, x0, noise, t)
         per_sample = (averaged - target).pow(2).flatten(1).mean(1)
         weight = min_snr_weight(self.scheduler, t, self.min_snr_gamma)
         loss = (weight * per_sample).mean()
-        info = {"diffusion_loss": loss.item(), "conditions_per_sample": owner.numel() / b}
+        flat = [s for row in chosen for s in row]
+        info = {"diffusion_loss": loss.item(), "conditions_per_sample": len(flat) / b}
         if self.goal_modalities:
-            info["goal_conditions_per_sample"] = is_goal.sum().item() / b
+            info["goal_conditions_per_sample"] = sum(isinstance(s, GoalRef) for s in flat) / b
         return loss, info
+
+    def _composed_prediction(self, noisy: Tensor, t: Tensor, first_frame: Tensor, chosen: list[list[Condition]],
+                             goals: dict[str, Tensor] | None, context: tuple[Tensor, ...], use_ema: bool = False) -> Tensor:
+        """The network run once per chosen condition (one flat batch of M rows), averaged per sample (eq. 4 / 7)."""
+        device = noisy.device
+        owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)  # (M,)
+        flat = [s for row in chosen for s in row]
+        is_goal = torch.tensor([isinstance(s, GoalRef) for s in flat], dtype=torch.bool, device=device)
+        tokens, mask = self.encode_conditions([[s] for s in flat], use_ema=use_ema, goals=goals)  # (M, 1, L, D)
+        unet = self._ema_unet if use_ema else self.denoiser.unet
+        pred = unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0], *(c[owner] for c in context))
+        return average_by_group(pred, owner, is_goal, len(chosen))
+
+    @torch.no_grad()
+    def denoising_error(self, future: Tensor, first_frame: Tensor, conditions: list[list[Condition]], noise: Tensor,
+                        timesteps: Tensor, use_ema: bool = True, goals: dict[str, Tensor] | None = None) -> Tensor:
+        """Per-sample squared error ``(B,)`` of the composed prediction of the diffusion target (v), unweighted.
+
+        The training objective's error for given conditions (a list per sample, averaged as in training),
+        noise ``(B, C, T, H, W)`` and diffusion steps ``(B,)``: with the same noise and steps, two condition
+        sets can be compared per sample, e.g. the true instruction against a counterfactual one
+        (`benchmarks/tabletop_grounding_probe.py`). Reads the EMA weights by default, as sampling does.
+        """
+        if self.is_super_resolution:
+            raise ValueError("denoising_error is defined for a base world model, not a super-resolution stage.")
+        x0 = self.to_target(future, first_frame)
+        noisy = self.scheduler.add_noise(x0, noise, timesteps)
+        pred = self._composed_prediction(noisy, timesteps, first_frame, conditions, goals, (), use_ema=use_ema)
+        return (pred - training_target(self.scheduler, x0, noise, timesteps)).pow(2).flatten(1).mean(1)
 
     # ---- sampling ---------------------------------------------------------------------------------------
     def _ema_unet(self, *args: Tensor) -> Tensor:

@@ -96,3 +96,25 @@ def test_residual_target_round_trips():
     first = torch.rand(2, 3, 8, 8) * 2 - 1
     future = torch.rand(2, 3, 3, 8, 8) * 2 - 1
     torch.testing.assert_close(model.from_target(model.to_target(future, first), first), future)
+
+
+def test_denoising_error_is_the_training_loss_per_sample_with_given_conditions():
+    """`denoising_error` (the grounding probe's measure) is the objective `loss` computes, per sample and
+    unweighted, for the same conditions, noise and diffusion steps; the EMA path reads the averaged weights."""
+    model = make_model(min_snr_gamma=0.0)  # weight 1: the loss is the plain mean over samples
+    torch.nn.init.normal_(model.denoiser.unet.out_conv.spatial.weight, std=0.1)  # non-zero predictions
+    future, first = torch.rand(3, 3, 2, 16, 16) * 2 - 1, torch.rand(3, 3, 16, 16) * 2 - 1
+    chosen = [["move red block", "near blue block"], [None], ["pick green block"]]
+    g = torch.Generator().manual_seed(4)
+    noise = torch.randn(future.shape, generator=g)
+    t = torch.randint(0, model.scheduler.config.num_train_timesteps, (3,), generator=g)
+    loss, _ = model.loss(future, first, ["", "", ""], [[], [], []], generator=torch.Generator().manual_seed(4),
+                         rng=random.Random(0), chosen=chosen)
+    errors = model.denoising_error(future, first, chosen, noise, t, use_ema=False)
+    assert errors.shape == (3,)
+    torch.testing.assert_close(errors.mean(), loss.detach())
+    # the EMA shadow still holds the zero-initialised output layer: its prediction is 0, so the error is |v|^2
+    from lerobot_robodreamer.diffusion import training_target
+
+    v = training_target(model.scheduler, model.to_target(future, first), noise, t)
+    torch.testing.assert_close(model.denoising_error(future, first, chosen, noise, t), v.pow(2).flatten(1).mean(1))

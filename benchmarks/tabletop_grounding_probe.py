@@ -1,0 +1,167 @@
+"""Does the world model read the instruction? Its denoising error with the true and with counterfactual ones.
+
+    robodreamer-make-demos --split test_unseen --episodes 64 --seed 5000 --image-size 64 --no-video \
+        --output outputs/grounding/test_unseen
+    python benchmarks/tabletop_grounding_probe.py --data outputs/grounding/test_unseen \
+        --checkpoint <checkpoint> [<checkpoint> ...] --out benchmarks/results/grounding_cpu/test_unseen.json
+
+Sampling a plan and scoring it (`tabletop_oracle_plans.py --plan-error`) mixes what the world model knows
+with the sampler's noise; 32 plans resolve a gain of about 0.005. This probe asks the trained objective
+directly: on clips of held-out demonstrations (the current frame and the plan's future frames), it
+computes each checkpoint's per-sample denoising error (v-MSE of the composed prediction, EMA weights,
+the conditions averaged as in training) with the true instruction, and again with the *same* noise and
+diffusion step under a counterfactual condition:
+
+- ``object``: the moved block's colour changed (``move red block near blue block`` -> ``move green ...``);
+  for a composed model this changes the verb-phrase component;
+- ``reference``: the reference block's colour changed (instructions with a reference only); for a
+  composed model this changes only the relation component;
+- ``instruction``: another clip's instruction (a random pairing);
+- ``none``: the learned null condition (the unconditional model).
+
+The gap, counterfactual error minus true error, is paired per clip, so it resolves small effects. A model
+that ignores the instruction has gaps of zero; one that uses it does worse under a wrong instruction.
+Gaps are reported with a 95 % interval, relative to the true error, and split by noise level (diffusion
+step in the lower, middle and upper third of the schedule). Measures; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import random
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from tabletop_idm_probe import load_demos  # noqa: E402
+
+COUNTERFACTUALS = ("object", "reference", "instruction", "none")
+
+
+def sample_clips(demos: dict, stride: int, plan_frames: int, n: int, seed: int) -> dict:
+    """`n` clips whose whole window (t, t+stride, ..., t+stride*plan_frames) lies in one episode.
+
+    Returns first (n, C, H, W), future (n, C, T, H, W), texts (n instructions) and start (n,) frame rows.
+    """
+    episode = demos["episode"]
+    span = stride * plan_frames
+    starts = torch.arange(max(0, len(episode) - span))
+    starts = starts[episode[starts + span] == episode[starts]]
+    if len(starts) == 0:
+        raise ValueError(f"No episode is longer than a plan's window of {span} steps (stride {stride} x {plan_frames} frames).")
+    g = torch.Generator().manual_seed(seed)
+    pick = starts[torch.randperm(len(starts), generator=g)[:n]]
+    frames = demos["frames"]
+    future = torch.stack([frames[pick + stride * k] for k in range(1, plan_frames + 1)], dim=2)
+    texts = [demos["tasks"][int(demos["task_index"][i])] for i in pick]
+    return {"first": frames[pick], "future": future, "texts": texts, "start": pick}
+
+
+def counterfactual(text: str, kind: str, rng: random.Random, others: list[str] | None = None) -> str | None:
+    """The instruction `text` changed by `kind` (see the module docstring); ``None`` where it does not apply
+    (``reference`` of an instruction without one) and for ``none`` (the null condition)."""
+    from lerobot_robodreamer.envs.tasks import COLOR_WORDS, parse_task
+
+    if kind == "none":
+        return None
+    if kind == "instruction":
+        choices = [o for o in (others or []) if o != text]
+        if not choices:
+            raise ValueError(f"counterfactual 'instruction' of {text!r} needs other instructions to choose from.")
+        return rng.choice(choices)
+    ins = parse_task(text)
+    used = {ins.obj, ins.ref}
+    free = [c for c in COLOR_WORDS if c not in used]
+    if kind == "object":
+        return dataclasses.replace(ins, obj=rng.choice(free)).text
+    if kind == "reference":
+        return None if ins.ref is None else dataclasses.replace(ins, ref=rng.choice(free)).text
+    raise ValueError(f"Unknown counterfactual {kind!r}: expected one of {COUNTERFACTUALS}.")
+
+
+def paired_gap(diff: torch.Tensor, reference: float) -> dict:
+    n = len(diff)
+    ci = 1.96 * diff.std().item() / n**0.5 if n > 1 else float("nan")
+    return {"n": n, "gap": diff.mean().item(), "ci95": ci, "relative": diff.mean().item() / reference if reference else float("nan")}
+
+
+def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32) -> dict:
+    """True-instruction error and the paired gap of every counterfactual, overall and per noise third."""
+    from lerobot_robodreamer.language import parse_instruction
+
+    n = len(clips["texts"])
+    g = torch.Generator().manual_seed(seed)
+    noise = torch.randn(clips["future"].shape, generator=g)
+    steps = world_model.scheduler.config.num_train_timesteps
+    t = torch.randint(0, steps, (n,), generator=g)
+    rng = random.Random(seed)
+
+    def conditions(text: str | None) -> list:
+        return [None] if text is None else world_model.conditions_for(text, parse_instruction(text))
+
+    def errors(texts: list[str | None]) -> torch.Tensor:
+        out = []
+        for s in range(0, n, batch_size):
+            sl = slice(s, s + batch_size)
+            out.append(world_model.denoising_error(clips["future"][sl], clips["first"][sl],
+                                                   [conditions(x) for x in texts[sl]], noise[sl], t[sl]))
+        return torch.cat(out)
+
+    true = errors(clips["texts"])
+    reference = true.mean().item()
+    result = {"true_error": reference, "gaps": {}}
+    thirds = {"low": t < steps // 3, "mid": (t >= steps // 3) & (t < 2 * steps // 3), "high": t >= 2 * steps // 3}
+    for kind in COUNTERFACTUALS:
+        changed = [counterfactual(x, kind, rng, clips["texts"]) for x in clips["texts"]]
+        if kind == "none":  # None is the null condition itself
+            applies, diff = torch.ones(n, dtype=torch.bool), errors(changed) - true
+        else:  # None: the counterfactual does not apply to that clip (no reference block)
+            applies = torch.tensor([c is not None for c in changed])
+            diff = errors([c if c is not None else x for c, x in zip(changed, clips["texts"])]) - true
+        gap = paired_gap(diff[applies], reference)
+        gap["by_noise"] = {name: paired_gap(diff[applies & sel], reference) for name, sel in thirds.items() if (applies & sel).sum() > 1}
+        result["gaps"][kind] = gap
+    return result
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", type=Path, nargs="+", required=True)
+    ap.add_argument("--data", type=Path, required=True, help="a robodreamer-make-demos dataset root (held-out demonstrations)")
+    ap.add_argument("--samples", type=int, default=256)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    report = {"data": str(args.data), "samples": args.samples, "seed": args.seed,
+              "command": " ".join(["python", *sys.argv]), "checkpoints": {}}
+    loaded: dict[int, dict] = {}
+    for path in args.checkpoint:
+        start = time.time()
+        policy = RoboDreamerPolicy.from_pretrained(path).eval()
+        cfg = policy.config
+        if cfg.image_size not in loaded:
+            loaded[cfg.image_size] = load_demos(args.data, cfg.image_size)
+        clips = sample_clips(loaded[cfg.image_size], cfg.frame_stride, cfg.plan_frames, args.samples, args.seed)
+        result = probe_world_model(policy.planner.world_model, clips, args.seed)
+        result.update(composition=cfg.composition, goal_modalities=list(cfg.goal_modalities), clips=len(clips["texts"]),
+                      seconds=round(time.time() - start, 1))
+        report["checkpoints"][str(path)] = result
+        gaps = "  ".join(f"{k} {100 * v['relative']:+.1f}% ({v['gap']:+.5f} +- {v['ci95']:.5f})" for k, v in result["gaps"].items())
+        print(f"{path}: true error {result['true_error']:.5f}; {gaps}", flush=True)
+        if args.out:  # after every checkpoint: a long probe keeps what it measured
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(report, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,128 @@
+"""The grounding probe: counterfactual instructions, clip windows, and gaps that see whether language is used."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+import torch
+
+from bench_scripts import load_benchmark
+
+
+@pytest.fixture(scope="module")
+def probe():
+    return load_benchmark("tabletop_grounding_probe")
+
+
+def tiny_world_model(seed: int = 0):
+    from lerobot_robodreamer.text_encoding import make_text_encoder
+    from lerobot_robodreamer.video_unet import VideoUNetConfig
+    from lerobot_robodreamer.world_model import VideoWorldModel
+
+    torch.manual_seed(seed)
+    cfg = VideoUNetConfig(channels=(16, 32), attention_levels=(False, True), cond_dim=32, norm_groups=4)
+    return VideoWorldModel(cfg, make_text_encoder("hashed", 32, None, 512, 16), num_train_timesteps=50,
+                           whole_instruction_prob=0.0, ema_decay=0.9)
+
+
+def test_counterfactuals_change_exactly_the_named_part(probe):
+    from lerobot_robodreamer.envs.tasks import parse_task
+
+    rng = random.Random(0)
+    for _ in range(20):
+        text = "push blue block to the left of red block"
+        obj = parse_task(probe.counterfactual(text, "object", rng))
+        assert (obj.verb, obj.relation, obj.ref) == ("push", "to the left of", "red") and obj.obj not in ("blue", "red")
+        ref = parse_task(probe.counterfactual(text, "reference", rng))
+        assert (ref.verb, ref.obj, ref.relation) == ("push", "blue", "to the left of") and ref.ref not in ("blue", "red")
+    assert probe.counterfactual("pick red block", "reference", rng) is None  # no reference block to change
+    assert probe.counterfactual("pick red block", "none", rng) is None
+    others = ["pick red block", "pick green block"]
+    assert probe.counterfactual("pick red block", "instruction", rng, others) == "pick green block"
+    with pytest.raises(ValueError, match="other instructions"):
+        probe.counterfactual("pick red block", "instruction", rng, ["pick red block"])
+    with pytest.raises(ValueError, match="Unknown counterfactual 'colour'"):
+        probe.counterfactual("pick red block", "colour", rng)
+
+
+def test_clips_are_windows_of_one_episode_at_the_plan_stride(probe, synthetic_dataset):
+    demos = load_benchmark("tabletop_idm_probe").load_demos(synthetic_dataset, 16)
+    clips = probe.sample_clips(demos, stride=3, plan_frames=4, n=30, seed=0)
+    assert clips["first"].shape == (30, 3, 16, 16) and clips["future"].shape == (30, 3, 4, 16, 16)
+    assert len(set(clips["start"].tolist())) == 30  # distinct windows
+    # 3 episodes of 24 frames hold 3 x 12 windows of 12 steps: asking for more gives every one once
+    assert len(probe.sample_clips(demos, stride=3, plan_frames=4, n=100, seed=0)["texts"]) == 36
+    for i, start in enumerate(clips["start"].tolist()):
+        assert demos["episode"][start + 12] == demos["episode"][start]  # the whole window in one episode
+        torch.testing.assert_close(clips["first"][i], demos["frames"][start])
+        torch.testing.assert_close(clips["future"][i, :, 3], demos["frames"][start + 12])
+        assert clips["texts"][i] == demos["tasks"][int(demos["task_index"][start])]
+    with pytest.raises(ValueError, match="No episode is longer"):
+        probe.sample_clips(demos, stride=10, plan_frames=4, n=4, seed=0)  # 24-frame episodes, 40-step window
+
+
+def direction_clips(n: int, seed: int) -> dict:
+    """Clips whose instruction says which way the block goes; the truth is also written into pixel (0, 0)."""
+    g = torch.Generator().manual_seed(seed)
+    first, texts = torch.zeros(n, 3, 8, 8), []
+    for i in range(n):
+        right = bool(torch.randint(2, (1,), generator=g))
+        texts.append(f"move red block to the {'right' if right else 'left'} of blue block")
+        first[i, 0, 0, 0] = 1.0 if right else -1.0
+    return {"first": first, "future": torch.zeros(n, 3, 2, 8, 8), "texts": texts}
+
+
+class ReadsTheRelation:
+    """A stand-in world model whose error is 0.5 when its conditions name the clip's true direction and
+    1.0 otherwise (a wrong direction, or no language at all): it reads the relation and nothing else."""
+
+    def __init__(self, composition: str):
+        from lerobot_robodreamer.diffusion import make_scheduler
+
+        self.scheduler, self.composition = make_scheduler(30), composition
+
+    def conditions_for(self, instruction: str, components: list[str]) -> list[str]:
+        return [instruction] if self.composition == "monolithic" else list(components)
+
+    def denoising_error(self, future, first, conditions, noise, timesteps):
+        assert noise.shape == future.shape and timesteps.shape == (len(conditions),)
+        out = []
+        for i, row in enumerate(conditions):
+            truth = "right" if first[i, 0, 0, 0] > 0 else "left"
+            out.append(0.5 if any(c is not None and f"the {truth} of" in c for c in row) else 1.0)
+        return torch.tensor(out)
+
+
+@pytest.mark.parametrize("composition", ["compositional", "monolithic"])
+def test_gaps_measure_exactly_what_the_model_reads(probe, composition):
+    result = probe.probe_world_model(ReadsTheRelation(composition), direction_clips(40, seed=0), seed=0)
+    gaps = result["gaps"]
+    assert result["true_error"] == 0.5
+    assert gaps["instruction"]["gap"] == pytest.approx(0.5)  # another clip's instruction: the other direction
+    assert gaps["instruction"]["relative"] == pytest.approx(1.0)
+    assert gaps["none"]["gap"] == pytest.approx(0.5)  # no language: it cannot read the direction
+    assert gaps["object"]["gap"] == 0.0 and gaps["reference"]["gap"] == 0.0  # colours are not read
+    assert gaps["reference"]["n"] == 40
+    thirds = gaps["none"]["by_noise"]
+    assert set(thirds) == {"low", "mid", "high"} and sum(v["n"] for v in thirds.values()) == 40
+
+
+def test_language_blind_model_has_zero_text_gaps(probe):
+    """A real world model whose text encoder gives every string the same tokens cannot tell instructions
+    apart: with the noise and diffusion steps paired, the text counterfactuals' gaps are exactly zero, while
+    the null condition (another token) is not."""
+    from lerobot_robodreamer.ema import ExponentialMovingAverage
+
+    clips = direction_clips(16, seed=1)
+    blind = tiny_world_model()
+    constant = torch.randn(1, 1, 32)
+    blind.denoiser.text_encoder.forward = lambda texts: (constant.expand(len(texts), 1, 32), torch.ones(len(texts), 1, dtype=torch.bool))
+    for name, param in blind.denoiser.unet.named_parameters():  # the zero-initialised layers made random, so that
+        if name.endswith("spatial.weight"):                       # every input reaches the output
+            torch.nn.init.normal_(param, std=0.1)
+    blind.ema = ExponentialMovingAverage(blind.denoiser, 0.9)  # the probe reads the EMA weights
+    result = probe.probe_world_model(blind, clips, seed=0)
+    for kind in ("object", "reference", "instruction"):
+        assert result["gaps"][kind]["gap"] == 0.0
+    assert result["gaps"]["none"]["gap"] != 0.0
