@@ -92,8 +92,12 @@ def paired_gap(diff: torch.Tensor, reference: float) -> dict:
     return {"n": n, "gap": diff.mean().item(), "ci95": ci, "relative": diff.mean().item() / reference if reference else float("nan")}
 
 
-def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32) -> dict:
-    """True-instruction error and the paired gap of every counterfactual, overall and per noise third."""
+def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32, guidance_scale: float = 1.0) -> dict:
+    """True-instruction error and the paired gap of every counterfactual, overall and per noise third.
+
+    guidance_scale: 1 scores the composed prediction (the product of experts trained by eq. 4); the
+    recipe's sampling scale (3) scores what the DDIM sampler is given, where the null condition's gap is 0.
+    """
     from lerobot_robodreamer.language import parse_instruction
 
     n = len(clips["texts"])
@@ -111,12 +115,13 @@ def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32)
         for s in range(0, n, batch_size):
             sl = slice(s, s + batch_size)
             out.append(world_model.denoising_error(clips["future"][sl], clips["first"][sl],
-                                                   [conditions(x) for x in texts[sl]], noise[sl], t[sl]))
+                                                   [conditions(x) for x in texts[sl]], noise[sl], t[sl],
+                                                   guidance_scale=guidance_scale))
         return torch.cat(out)
 
     true = errors(clips["texts"])
     reference = true.mean().item()
-    result = {"true_error": reference, "gaps": {}}
+    result = {"guidance_scale": guidance_scale, "true_error": reference, "gaps": {}}
     thirds = {"low": t < steps // 3, "mid": (t >= steps // 3) & (t < 2 * steps // 3), "high": t >= 2 * steps // 3}
     for kind in COUNTERFACTUALS:
         changed = [counterfactual(x, kind, rng, clips["texts"]) for x in clips["texts"]]
@@ -137,12 +142,13 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="a robodreamer-make-demos dataset root (held-out demonstrations)")
     ap.add_argument("--samples", type=int, default=256)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--guidance-scale", type=float, default=1.0, help="1: the composed prediction; 3: the recipe's sampling")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
     from lerobot_policy_robodreamer import RoboDreamerPolicy
 
-    report = {"data": str(args.data), "samples": args.samples, "seed": args.seed,
+    report = {"data": str(args.data), "samples": args.samples, "seed": args.seed, "guidance_scale": args.guidance_scale,
               "command": " ".join(["python", *sys.argv]), "checkpoints": {}}
     loaded: dict[int, dict] = {}
     for path in args.checkpoint:
@@ -152,7 +158,7 @@ def main() -> None:
         if cfg.image_size not in loaded:
             loaded[cfg.image_size] = load_demos(args.data, cfg.image_size)
         clips = sample_clips(loaded[cfg.image_size], cfg.frame_stride, cfg.plan_frames, args.samples, args.seed)
-        result = probe_world_model(policy.planner.world_model, clips, args.seed)
+        result = probe_world_model(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale)
         result.update(composition=cfg.composition, goal_modalities=list(cfg.goal_modalities), clips=len(clips["texts"]),
                       seconds=round(time.time() - start, 1))
         report["checkpoints"][str(path)] = result

@@ -213,19 +213,25 @@ class VideoWorldModel(nn.Module):
 
     @torch.no_grad()
     def denoising_error(self, future: Tensor, first_frame: Tensor, conditions: list[list[Condition]], noise: Tensor,
-                        timesteps: Tensor, use_ema: bool = True, goals: dict[str, Tensor] | None = None) -> Tensor:
+                        timesteps: Tensor, use_ema: bool = True, goals: dict[str, Tensor] | None = None,
+                        guidance_scale: float = 1.0) -> Tensor:
         """Per-sample squared error ``(B,)`` of the composed prediction of the diffusion target (v), unweighted.
 
         The training objective's error for given conditions (a list per sample, averaged as in training),
         noise ``(B, C, T, H, W)`` and diffusion steps ``(B,)``: with the same noise and steps, two condition
         sets can be compared per sample, e.g. the true instruction against a counterfactual one
         (`benchmarks/tabletop_grounding_probe.py`). Reads the EMA weights by default, as sampling does.
+        ``guidance_scale`` w != 1 scores the guided prediction ``null + w * (composed - null)`` instead,
+        what a sampling step at that scale is given (the composed prediction is w = 1).
         """
         if self.is_super_resolution:
             raise ValueError("denoising_error is defined for a base world model, not a super-resolution stage.")
         x0 = self.to_target(future, first_frame)
         noisy = self.scheduler.add_noise(x0, noise, timesteps)
         pred = self._composed_prediction(noisy, timesteps, first_frame, conditions, goals, (), use_ema=use_ema)
+        if guidance_scale != 1.0:
+            null = self._composed_prediction(noisy, timesteps, first_frame, [[None]] * len(conditions), None, (), use_ema=use_ema)
+            pred = null + guidance_scale * (pred - null)
         return (pred - training_target(self.scheduler, x0, noise, timesteps)).pow(2).flatten(1).mean(1)
 
     # ---- sampling ---------------------------------------------------------------------------------------

@@ -80,13 +80,14 @@ class ReadsTheRelation:
     def __init__(self, composition: str):
         from lerobot_robodreamer.diffusion import make_scheduler
 
-        self.scheduler, self.composition = make_scheduler(30), composition
+        self.scheduler, self.composition, self.scales = make_scheduler(30), composition, set()
 
     def conditions_for(self, instruction: str, components: list[str]) -> list[str]:
         return [instruction] if self.composition == "monolithic" else list(components)
 
-    def denoising_error(self, future, first, conditions, noise, timesteps):
+    def denoising_error(self, future, first, conditions, noise, timesteps, guidance_scale=1.0):
         assert noise.shape == future.shape and timesteps.shape == (len(conditions),)
+        self.scales.add(guidance_scale)
         out = []
         for i, row in enumerate(conditions):
             truth = "right" if first[i, 0, 0, 0] > 0 else "left"
@@ -96,7 +97,9 @@ class ReadsTheRelation:
 
 @pytest.mark.parametrize("composition", ["compositional", "monolithic"])
 def test_gaps_measure_exactly_what_the_model_reads(probe, composition):
-    result = probe.probe_world_model(ReadsTheRelation(composition), direction_clips(40, seed=0), seed=0)
+    model = ReadsTheRelation(composition)
+    result = probe.probe_world_model(model, direction_clips(40, seed=0), seed=0, guidance_scale=3.0)
+    assert model.scales == {3.0} and result["guidance_scale"] == 3.0  # every error at the asked scale
     gaps = result["gaps"]
     assert result["true_error"] == 0.5
     assert gaps["instruction"]["gap"] == pytest.approx(0.5)  # another clip's instruction: the other direction

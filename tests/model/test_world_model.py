@@ -118,3 +118,9 @@ def test_denoising_error_is_the_training_loss_per_sample_with_given_conditions()
 
     v = training_target(model.scheduler, model.to_target(future, first), noise, t)
     torch.testing.assert_close(model.denoising_error(future, first, chosen, noise, t), v.pow(2).flatten(1).mean(1))
+    # guidance: w = 0 is the null condition's prediction, w = 1 the composed one
+    null = model.denoising_error(future, first, [[None]] * 3, noise, t, use_ema=False)
+    torch.testing.assert_close(model.denoising_error(future, first, chosen, noise, t, use_ema=False, guidance_scale=0.0), null)
+    guided = model.denoising_error(future, first, chosen, noise, t, use_ema=False, guidance_scale=3.0)
+    assert not torch.allclose(guided[[0, 2]], errors[[0, 2]])  # rows with language move away from w = 1
+    torch.testing.assert_close(guided[1], null[1])  # a null-only row is the same at every scale
