@@ -92,11 +92,15 @@ def paired_gap(diff: torch.Tensor, reference: float) -> dict:
     return {"n": n, "gap": diff.mean().item(), "ci95": ci, "relative": diff.mean().item() / reference if reference else float("nan")}
 
 
-def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32, guidance_scale: float = 1.0) -> dict:
+def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32, guidance_scale: float = 1.0,
+                      whole_sentence: bool = False) -> dict:
     """True-instruction error and the paired gap of every counterfactual, overall and per noise third.
 
     guidance_scale: 1 scores the composed prediction (the product of experts trained by eq. 4); the
     recipe's sampling scale (3) scores what the DDIM sampler is given, where the null condition's gap is 0.
+    whole_sentence: condition a composed model on the whole instruction (one condition, which its hybrid
+    objective also trains) instead of its components: separates what composition does from what the
+    text pathway has learned.
     """
     from lerobot_robodreamer.language import parse_instruction
 
@@ -108,7 +112,9 @@ def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32,
     rng = random.Random(seed)
 
     def conditions(text: str | None) -> list:
-        return [None] if text is None else world_model.conditions_for(text, parse_instruction(text))
+        if text is None:
+            return [None]
+        return [text] if whole_sentence else world_model.conditions_for(text, parse_instruction(text))
 
     def errors(texts: list[str | None]) -> torch.Tensor:
         out = []
@@ -121,7 +127,7 @@ def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32,
 
     true = errors(clips["texts"])
     reference = true.mean().item()
-    result = {"guidance_scale": guidance_scale, "true_error": reference, "gaps": {}}
+    result = {"guidance_scale": guidance_scale, "whole_sentence": whole_sentence, "true_error": reference, "gaps": {}}
     thirds = {"low": t < steps // 3, "mid": (t >= steps // 3) & (t < 2 * steps // 3), "high": t >= 2 * steps // 3}
     for kind in COUNTERFACTUALS:
         changed = [counterfactual(x, kind, rng, clips["texts"]) for x in clips["texts"]]
@@ -143,12 +149,14 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=256)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--guidance-scale", type=float, default=1.0, help="1: the composed prediction; 3: the recipe's sampling")
+    ap.add_argument("--whole-sentence", action="store_true", help="condition composed models on the whole instruction")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
     from lerobot_policy_robodreamer import RoboDreamerPolicy
 
     report = {"data": str(args.data), "samples": args.samples, "seed": args.seed, "guidance_scale": args.guidance_scale,
+              "whole_sentence": args.whole_sentence,
               "command": " ".join(["python", *sys.argv]), "checkpoints": {}}
     loaded: dict[int, dict] = {}
     for path in args.checkpoint:
@@ -158,7 +166,8 @@ def main() -> None:
         if cfg.image_size not in loaded:
             loaded[cfg.image_size] = load_demos(args.data, cfg.image_size)
         clips = sample_clips(loaded[cfg.image_size], cfg.frame_stride, cfg.plan_frames, args.samples, args.seed)
-        result = probe_world_model(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale)
+        result = probe_world_model(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale,
+                                   whole_sentence=args.whole_sentence)
         result.update(composition=cfg.composition, goal_modalities=list(cfg.goal_modalities), clips=len(clips["texts"]),
                       seconds=round(time.time() - start, 1))
         report["checkpoints"][str(path)] = result

@@ -111,6 +111,22 @@ def test_gaps_measure_exactly_what_the_model_reads(probe, composition):
     assert set(thirds) == {"low", "mid", "high"} and sum(v["n"] for v in thirds.values()) == 40
 
 
+def test_whole_sentence_replaces_the_components_of_a_composed_model(probe):
+    seen = []
+
+    class Recorder(ReadsTheRelation):
+        def denoising_error(self, future, first, conditions, noise, timesteps, guidance_scale=1.0):
+            seen.extend(conditions)
+            return super().denoising_error(future, first, conditions, noise, timesteps, guidance_scale)
+
+    clips = direction_clips(4, seed=0)
+    probe.probe_world_model(Recorder("compositional"), clips, seed=0)
+    assert [clips["texts"][0].split(" to the ")[0], "to the " + clips["texts"][0].split(" to the ")[1]] in seen
+    seen.clear()
+    result = probe.probe_world_model(Recorder("compositional"), clips, seed=0, whole_sentence=True)
+    assert result["whole_sentence"] and all(len(row) == 1 for row in seen) and [clips["texts"][0]] in seen
+
+
 def test_language_blind_model_has_zero_text_gaps(probe):
     """A real world model whose text encoder gives every string the same tokens cannot tell instructions
     apart: with the noise and diffusion steps paired, the text counterfactuals' gaps are exactly zero, while
