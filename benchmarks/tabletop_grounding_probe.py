@@ -89,7 +89,8 @@ def counterfactual(text: str, kind: str, rng: random.Random, others: list[str] |
 def paired_gap(diff: torch.Tensor, reference: float) -> dict:
     n = len(diff)
     ci = 1.96 * diff.std().item() / n**0.5 if n > 1 else float("nan")
-    return {"n": n, "gap": diff.mean().item(), "ci95": ci, "relative": diff.mean().item() / reference if reference else float("nan")}
+    rel = (lambda x: x / reference) if reference else (lambda x: float("nan"))
+    return {"n": n, "gap": diff.mean().item(), "ci95": ci, "relative": rel(diff.mean().item()), "ci95_relative": rel(ci)}
 
 
 def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32, guidance_scale: float = 1.0,
@@ -171,7 +172,8 @@ def main() -> None:
         result.update(composition=cfg.composition, goal_modalities=list(cfg.goal_modalities), clips=len(clips["texts"]),
                       seconds=round(time.time() - start, 1))
         report["checkpoints"][str(path)] = result
-        gaps = "  ".join(f"{k} {100 * v['relative']:+.1f}% ({v['gap']:+.5f} +- {v['ci95']:.5f})" for k, v in result["gaps"].items())
+        gaps = "  ".join(f"{k} {100 * v['relative']:+.1f} +- {100 * v['ci95_relative']:.1f}% ({v['gap']:+.5f} +- {v['ci95']:.5f})"
+                         for k, v in result["gaps"].items())
         print(f"{path}: true error {result['true_error']:.5f}; {gaps}", flush=True)
         if args.out:  # after every checkpoint: a long probe keeps what it measured
             args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,7 @@ from torch.func import functional_call
 from lerobot_robodreamer.conditioning import Condition, ConditionSampling, GoalRef, average_by_group, encode_condition_table
 from lerobot_robodreamer.diffusion import VideoSampler, make_scheduler, min_snr_weight, training_target
 from lerobot_robodreamer.ema import ExponentialMovingAverage
+from lerobot_robodreamer.guidance import compose_predictions
 from lerobot_robodreamer.video_unet import VideoUNet, VideoUNetConfig
 
 COMPOSITIONS = ("compositional", "monolithic")
@@ -193,10 +194,9 @@ class VideoWorldModel(nn.Module):
         per_sample = (averaged - target).pow(2).flatten(1).mean(1)
         weight = min_snr_weight(self.scheduler, t, self.min_snr_gamma)
         loss = (weight * per_sample).mean()
-        flat = [s for row in chosen for s in row]
-        info = {"diffusion_loss": loss.item(), "conditions_per_sample": len(flat) / b}
+        info = {"diffusion_loss": loss.item(), "conditions_per_sample": sum(map(len, chosen)) / b}
         if self.goal_modalities:
-            info["goal_conditions_per_sample"] = sum(isinstance(s, GoalRef) for s in flat) / b
+            info["goal_conditions_per_sample"] = sum(isinstance(s, GoalRef) for row in chosen for s in row) / b
         return loss, info
 
     def _composed_prediction(self, noisy: Tensor, t: Tensor, first_frame: Tensor, chosen: list[list[Condition]],
@@ -231,7 +231,7 @@ class VideoWorldModel(nn.Module):
         pred = self._composed_prediction(noisy, timesteps, first_frame, conditions, goals, (), use_ema=use_ema)
         if guidance_scale != 1.0:
             null = self._composed_prediction(noisy, timesteps, first_frame, [[None]] * len(conditions), None, (), use_ema=use_ema)
-            pred = null + guidance_scale * (pred - null)
+            pred = compose_predictions(null, pred[:, None], guidance_scale)  # the sampler's guidance, one composed slot
         return (pred - training_target(self.scheduler, x0, noise, timesteps)).pow(2).flatten(1).mean(1)
 
     # ---- sampling ---------------------------------------------------------------------------------------

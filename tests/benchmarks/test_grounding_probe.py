@@ -103,7 +103,7 @@ def test_gaps_measure_exactly_what_the_model_reads(probe, composition):
     gaps = result["gaps"]
     assert result["true_error"] == 0.5
     assert gaps["instruction"]["gap"] == pytest.approx(0.5)  # another clip's instruction: the other direction
-    assert gaps["instruction"]["relative"] == pytest.approx(1.0)
+    assert gaps["instruction"]["relative"] == pytest.approx(1.0) and gaps["instruction"]["ci95_relative"] == pytest.approx(0.0)
     assert gaps["none"]["gap"] == pytest.approx(0.5)  # no language: it cannot read the direction
     assert gaps["object"]["gap"] == 0.0 and gaps["reference"]["gap"] == 0.0  # colours are not read
     assert gaps["reference"]["n"] == 40
@@ -119,9 +119,11 @@ def test_whole_sentence_replaces_the_components_of_a_composed_model(probe):
             seen.extend(conditions)
             return super().denoising_error(future, first, conditions, noise, timesteps, guidance_scale)
 
+    from lerobot_robodreamer.language import parse_instruction
+
     clips = direction_clips(4, seed=0)
     probe.probe_world_model(Recorder("compositional"), clips, seed=0)
-    assert [clips["texts"][0].split(" to the ")[0], "to the " + clips["texts"][0].split(" to the ")[1]] in seen
+    assert parse_instruction(clips["texts"][0]) in seen and len(seen[0]) == 2  # [verb phrase, relation phrase]
     seen.clear()
     result = probe.probe_world_model(Recorder("compositional"), clips, seed=0, whole_sentence=True)
     assert result["whole_sentence"] and all(len(row) == 1 for row in seen) and [clips["texts"][0]] in seen
