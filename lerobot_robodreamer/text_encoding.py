@@ -6,7 +6,9 @@ with ``D = cond_dim``. Two are provided:
 - `HashedWordTextEncoder` (default): trains from scratch and needs nothing downloaded. Words are mapped
   to embedding rows by a stable hash (CRC-32), so the vocabulary never has to be built from a dataset
   and unknown words never fail; collisions are possible but rare at the default 4,096 buckets and the
-  vocabularies of robot instructions (hundreds of words).
+  vocabularies of robot instructions (hundreds of words). With ``ngrams=2`` each word's embedding also
+  gets the embedding of the bigram ending at it, hashed into the same table (fastText-style), so that
+  ``near red`` and ``move red`` give the colour a different token before any attention has been learned.
 - `FrozenPretrainedTextEncoder`: a frozen Hugging Face encoder (T5 encoder, CLIP text model, a sentence
   encoder) loaded from a local directory or a Hub id, followed by a trainable projection. Its outputs
   are cached per distinct string, so a large encoder costs one pass per distinct component string over a
@@ -30,28 +32,50 @@ def hash_words(text: str, vocab_size: int, max_tokens: int) -> list[int]:
     return [1 + zlib.crc32(w.encode()) % (vocab_size - 1) for w in words] or [1]
 
 
-class HashedWordTextEncoder(nn.Module):
-    """Hashed word embeddings + positions + one Transformer layer. Trains with the rest of the model."""
+def hash_ngrams(text: str, vocab_size: int, max_tokens: int, n: int) -> list[int]:
+    """Per word, the bucket id of the n words ending at it (0 where fewer than n precede: no n-gram).
 
-    def __init__(self, cond_dim: int, vocab_size: int = 4096, max_tokens: int = 16, num_heads: int = 4):
+    Hashed with a separator no word contains, so an n-gram never lands where a word of the same letters does.
+    """
+    words = _WORD.findall(text.lower())[:max_tokens]
+    return [0 if i + 1 < n else 1 + zlib.crc32("\x1f".join(words[i + 1 - n : i + 1]).encode()) % (vocab_size - 1)
+            for i in range(len(words))] or [0]
+
+
+class HashedWordTextEncoder(nn.Module):
+    """Hashed word (+ n-gram) embeddings + positions + one Transformer layer. Trains with the rest of the model.
+
+    ngrams: 1 = words only; k > 1 adds, at each word, the embeddings of the 2..k-grams ending at it (same
+    table, so the parameters and checkpoints do not change with k).
+    """
+
+    def __init__(self, cond_dim: int, vocab_size: int = 4096, max_tokens: int = 16, num_heads: int = 4, ngrams: int = 1):
         super().__init__()
+        if ngrams < 1:
+            raise ValueError(f"ngrams must be >= 1 (1 = words only): got {ngrams}.")
         self.vocab_size = vocab_size
         self.max_tokens = max_tokens
+        self.ngrams = ngrams
         self.embed = nn.Embedding(vocab_size, cond_dim, padding_idx=0)
         self.position = nn.Parameter(torch.zeros(max_tokens, cond_dim))
         self.layer = nn.TransformerEncoderLayer(
             cond_dim, num_heads, dim_feedforward=2 * cond_dim, dropout=0.0, batch_first=True, norm_first=True
         )
 
-    def forward(self, texts: list[str]) -> tuple[Tensor, Tensor]:
-        ids = [hash_words(t, self.vocab_size, self.max_tokens) for t in texts]
+    def _ids(self, texts: list[str], hash_fn) -> Tensor:
+        ids = [hash_fn(t) for t in texts]
         length = max(len(i) for i in ids)
-        device = self.embed.weight.device
-        token_ids = torch.zeros(len(ids), length, dtype=torch.long, device=device)
+        token_ids = torch.zeros(len(ids), length, dtype=torch.long, device=self.embed.weight.device)
         for row, row_ids in enumerate(ids):
-            token_ids[row, : len(row_ids)] = torch.tensor(row_ids, device=device)
+            token_ids[row, : len(row_ids)] = torch.tensor(row_ids, device=token_ids.device)
+        return token_ids  # (B, L), 0 = padding
+
+    def forward(self, texts: list[str]) -> tuple[Tensor, Tensor]:
+        token_ids = self._ids(texts, lambda t: hash_words(t, self.vocab_size, self.max_tokens))
         mask = token_ids != 0  # (B, L)
-        tokens = self.embed(token_ids) + self.position[:length]  # (B, L, D)
+        tokens = self.embed(token_ids) + self.position[: token_ids.shape[1]]  # (B, L, D)
+        for n in range(2, self.ngrams + 1):  # id 0 (no n-gram ends here, or padding) embeds to zeros
+            tokens = tokens + self.embed(self._ids(texts, lambda t: hash_ngrams(t, self.vocab_size, self.max_tokens, n)))
         tokens = self.layer(tokens, src_key_padding_mask=~mask)
         return tokens, mask
 
@@ -131,10 +155,26 @@ def _load_encoder_only(name_or_path: str, hf_config) -> nn.Module:
         return model.get_encoder() if getattr(hf_config, "is_encoder_decoder", False) else model
 
 
-def make_text_encoder(kind: str, cond_dim: int, pretrained_path: str | None, vocab_size: int, max_tokens: int) -> nn.Module:
+TEXT_ENCODERS = ("hashed", "pretrained")
+
+
+def check_text_encoder_fields(text_encoder: str, text_encoder_path: str | None, text_ngrams: int) -> None:
+    """The policy configs' text fields, checked when a config is built (before any model is)."""
+    if text_encoder not in TEXT_ENCODERS:
+        raise ValueError(f"text_encoder must be 'hashed' or 'pretrained'. Got {text_encoder=}.")
+    if text_encoder == "pretrained" and not text_encoder_path:
+        raise ValueError("text_encoder='pretrained' needs text_encoder_path (a local directory or Hub id).")
+    if text_ngrams < 1 or (text_encoder == "pretrained" and text_ngrams != 1):
+        raise ValueError(f"text_ngrams must be >= 1, and 1 with text_encoder='pretrained' (its tokenizer decides). Got {text_ngrams=}.")
+
+
+def make_text_encoder(kind: str, cond_dim: int, pretrained_path: str | None, vocab_size: int, max_tokens: int,
+                      ngrams: int = 1) -> nn.Module:
     if kind == "hashed":
-        return HashedWordTextEncoder(cond_dim, vocab_size=vocab_size, max_tokens=max_tokens)
+        return HashedWordTextEncoder(cond_dim, vocab_size=vocab_size, max_tokens=max_tokens, ngrams=ngrams)
     if kind == "pretrained":
+        if ngrams != 1:
+            raise ValueError(f"text_ngrams={ngrams} applies to the hashed encoder only; a pretrained encoder has its own tokenizer.")
         if not pretrained_path:
             raise ValueError("text_encoder='pretrained' needs text_encoder_path (a local directory or Hub id).")
         return FrozenPretrainedTextEncoder(pretrained_path, cond_dim, max_tokens=max_tokens)

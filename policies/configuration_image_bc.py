@@ -17,6 +17,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
 
 from lerobot_robodreamer.image_backbones import IMAGE_BACKBONES
+from lerobot_robodreamer.text_encoding import check_text_encoder_fields
 
 from .configuration_robodreamer import GOAL_IMAGE_FALLBACK_KEYS
 
@@ -42,6 +43,7 @@ class ImageBCConfig(PreTrainedConfig):
     cond_dim: int = 64
     text_vocab_size: int = 4096
     text_max_tokens: int = 16
+    text_ngrams: int = 1  # hashed encoder: 2 adds word-bigram embeddings ("near red" != "move red")
 
     # Policy head
     hidden_dim: int = 256
@@ -68,10 +70,7 @@ class ImageBCConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.text_encoder not in ("hashed", "pretrained"):
-            raise ValueError(f"text_encoder must be 'hashed' or 'pretrained'. Got {self.text_encoder=}.")
-        if self.text_encoder == "pretrained" and not self.text_encoder_path:
-            raise ValueError("text_encoder='pretrained' needs text_encoder_path (a local directory or Hub id).")
+        check_text_encoder_fields(self.text_encoder, self.text_encoder_path, self.text_ngrams)
         if self.image_backbone not in IMAGE_BACKBONES:
             raise ValueError(f"image_backbone must be one of {IMAGE_BACKBONES}. Got {self.image_backbone=}.")
         if self.chunk_size < 1:

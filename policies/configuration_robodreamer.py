@@ -33,6 +33,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
 
 from lerobot_robodreamer.image_backbones import IMAGE_BACKBONES
+from lerobot_robodreamer.text_encoding import check_text_encoder_fields
 
 GOAL_MODALITIES = ("goal_image", "goal_sketch")
 TRAIN_PARTS = ("world_model", "inverse_dynamics")
@@ -88,6 +89,7 @@ class RoboDreamerConfig(PreTrainedConfig):
     cond_dim: int = 64
     text_vocab_size: int = 4096
     text_max_tokens: int = 16
+    text_ngrams: int = 1  # hashed encoder: 2 adds word-bigram embeddings ("near red" != "move red")
 
     # Diffusion (lerobot_robodreamer.diffusion)
     num_train_timesteps: int = 200
@@ -185,10 +187,7 @@ class RoboDreamerConfig(PreTrainedConfig):
         super().__post_init__()
         if self.composition not in ("compositional", "monolithic"):
             raise ValueError(f"composition must be 'compositional' or 'monolithic'. Got {self.composition=}.")
-        if self.text_encoder not in ("hashed", "pretrained"):
-            raise ValueError(f"text_encoder must be 'hashed' or 'pretrained'. Got {self.text_encoder=}.")
-        if self.text_encoder == "pretrained" and not self.text_encoder_path:
-            raise ValueError("text_encoder='pretrained' needs text_encoder_path (a local directory or Hub id).")
+        check_text_encoder_fields(self.text_encoder, self.text_encoder_path, self.text_ngrams)
         if len(self.attention_levels) != len(self.unet_channels):
             raise ValueError(
                 f"attention_levels needs one flag per U-Net level. Got {self.attention_levels=} and {self.unet_channels=}."

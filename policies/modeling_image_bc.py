@@ -60,7 +60,7 @@ class ImageBCNetwork(nn.Module):
         self.action_dim = action_dim
         self.backbone, feature_dim = make_image_backbone(config.image_backbone, 3, config.image_backbone_path)
         self.text_encoder = make_text_encoder(config.text_encoder, config.cond_dim, config.text_encoder_path,
-                                              config.text_vocab_size, config.text_max_tokens)
+                                              config.text_vocab_size, config.text_max_tokens, config.text_ngrams)
         self.film = nn.Linear(config.cond_dim, 2 * feature_dim)
         # Zero-initialised: FiLM starts as the identity and the image features start as the backbone's.
         nn.init.zeros_(self.film.weight)

@@ -263,7 +263,8 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         noise_level_conditioning=config.is_super_resolution,
     )
     text_encoder = make_text_encoder(
-        config.text_encoder, config.cond_dim, config.text_encoder_path, config.text_vocab_size, config.text_max_tokens
+        config.text_encoder, config.cond_dim, config.text_encoder_path, config.text_vocab_size, config.text_max_tokens,
+        config.text_ngrams,
     )
     goal_encoder = None
     if config.goal_modalities:

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from lerobot_robodreamer.text_encoding import HashedWordTextEncoder, hash_words, make_text_encoder
+from lerobot_robodreamer.text_encoding import HashedWordTextEncoder, check_text_encoder_fields, hash_ngrams, hash_words, make_text_encoder
 
 
 def test_hashing_is_stable_and_handles_unknown_words():
@@ -16,6 +16,43 @@ def test_hashed_encoder_masks_padding():
     tokens, mask = enc(["pick red block", "move red block near blue block"])
     assert tokens.shape == (2, 6, 16)
     assert mask.sum(1).tolist() == [3, 6]
+
+
+def test_bigrams_give_a_colour_its_role_and_keep_the_parameters():
+    words = HashedWordTextEncoder(16, vocab_size=512, max_tokens=8)
+    torch.manual_seed(0)
+    bigrams = HashedWordTextEncoder(16, vocab_size=512, max_tokens=8, ngrams=2)
+    assert words.state_dict().keys() == bigrams.state_dict().keys()  # same table: checkpoints are unchanged
+    assert hash_ngrams("move red block", 512, 8, 2)[0] == 0 and hash_ngrams("near red block", 512, 8, 2)[1] != 0
+    assert hash_ngrams("move red block", 512, 8, 2)[1] != hash_ngrams("near red block", 512, 8, 2)[1]
+    assert hash_ngrams("red", 512, 8, 2) == [0] and hash_ngrams("", 512, 8, 2) == [0]
+    # Before any training, the colour's embedding (position 1, before attention) differs by its verb only
+    # with bigrams: words alone embed "red" after "move" and after "near" identically.
+    for enc, differs in ((words, False), (bigrams, True)):
+        ids = enc._ids(["move red block", "near red block"], lambda t: hash_words(t, 512, 8))
+        emb = enc.embed(ids) + sum(enc.embed(enc._ids(["move red block", "near red block"],
+                                                      lambda t, n=n: hash_ngrams(t, 512, 8, n))) for n in range(2, enc.ngrams + 1))
+        assert (not torch.allclose(emb[0, 1], emb[1, 1])) == differs
+    tokens, mask = bigrams(["pick red block", "move red block near blue block"])
+    assert tokens.shape == (2, 6, 16) and mask.sum(1).tolist() == [3, 6]
+    tokens.sum().backward()
+    assert bigrams.embed.weight.grad[0].abs().sum() == 0  # "no bigram here" is the padding row: zero, never trained
+    with pytest.raises(ValueError, match="ngrams must be >= 1"):
+        HashedWordTextEncoder(16, ngrams=0)
+
+
+def test_text_fields_are_checked_by_name():
+    check_text_encoder_fields("hashed", None, 2)
+    with pytest.raises(ValueError, match="text_ngrams"):
+        check_text_encoder_fields("pretrained", "/some/t5", 2)
+    with pytest.raises(ValueError, match="text_ngrams"):
+        check_text_encoder_fields("hashed", None, 0)
+    with pytest.raises(ValueError, match="text_encoder_path"):
+        check_text_encoder_fields("pretrained", None, 1)
+    with pytest.raises(ValueError, match="text_encoder must be"):
+        check_text_encoder_fields("clip-please", None, 1)
+    with pytest.raises(ValueError, match="applies to the hashed encoder only"):
+        make_text_encoder("pretrained", 16, "/some/t5", 0, 16, ngrams=2)
 
 
 def write_tiny_bert(path):

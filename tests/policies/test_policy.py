@@ -167,6 +167,11 @@ def test_empty_task_is_named():
         policy.select_action(obs)
 
 
+def test_text_ngrams_reaches_the_world_models_text_encoder():
+    encoder = make_policy(text_ngrams=2).planner.world_model.denoiser.text_encoder
+    assert encoder.ngrams == 2 and make_policy().planner.world_model.denoiser.text_encoder.ngrams == 1
+
+
 def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="composition"):
         RoboDreamerConfig(device="cpu", composition="sum")
@@ -174,6 +179,8 @@ def test_config_errors_name_the_field():
         RoboDreamerConfig(device="cpu", image_size=30)
     with pytest.raises(ValueError, match="replan_every"):
         RoboDreamerConfig(device="cpu", replan_every=100)
+    with pytest.raises(ValueError, match="text_ngrams"):
+        RoboDreamerConfig(device="cpu", text_ngrams=0)
     with pytest.raises(ValueError, match="image input feature"):
         RoboDreamerPolicy(RoboDreamerConfig(device="cpu", input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (4,))},
                                             output_features={ACTION: PolicyFeature(FeatureType.ACTION, (4,))}))
