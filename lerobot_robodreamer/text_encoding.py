@@ -159,23 +159,20 @@ TEXT_ENCODERS = ("hashed", "pretrained")
 
 
 def check_text_encoder_fields(text_encoder: str, text_encoder_path: str | None, text_ngrams: int) -> None:
-    """The policy configs' text fields, checked when a config is built (before any model is)."""
+    """The text fields of a policy config, checked when the config is built and again by `make_text_encoder`."""
     if text_encoder not in TEXT_ENCODERS:
-        raise ValueError(f"text_encoder must be 'hashed' or 'pretrained'. Got {text_encoder=}.")
+        raise ValueError(f"Unknown text encoder {text_encoder!r}: text_encoder must be 'hashed' or 'pretrained'.")
     if text_encoder == "pretrained" and not text_encoder_path:
         raise ValueError("text_encoder='pretrained' needs text_encoder_path (a local directory or Hub id).")
-    if text_ngrams < 1 or (text_encoder == "pretrained" and text_ngrams != 1):
-        raise ValueError(f"text_ngrams must be >= 1, and 1 with text_encoder='pretrained' (its tokenizer decides). Got {text_ngrams=}.")
+    if text_ngrams < 1:
+        raise ValueError(f"text_ngrams must be >= 1 (1 = words only). Got {text_ngrams=}.")
+    if text_encoder == "pretrained" and text_ngrams != 1:
+        raise ValueError(f"text_ngrams={text_ngrams} applies to the hashed encoder only; a pretrained encoder has its own tokenizer.")
 
 
 def make_text_encoder(kind: str, cond_dim: int, pretrained_path: str | None, vocab_size: int, max_tokens: int,
                       ngrams: int = 1) -> nn.Module:
+    check_text_encoder_fields(kind, pretrained_path, ngrams)
     if kind == "hashed":
         return HashedWordTextEncoder(cond_dim, vocab_size=vocab_size, max_tokens=max_tokens, ngrams=ngrams)
-    if kind == "pretrained":
-        if ngrams != 1:
-            raise ValueError(f"text_ngrams={ngrams} applies to the hashed encoder only; a pretrained encoder has its own tokenizer.")
-        if not pretrained_path:
-            raise ValueError("text_encoder='pretrained' needs text_encoder_path (a local directory or Hub id).")
-        return FrozenPretrainedTextEncoder(pretrained_path, cond_dim, max_tokens=max_tokens)
-    raise ValueError(f"Unknown text encoder {kind!r}: expected 'hashed' or 'pretrained'.")
+    return FrozenPretrainedTextEncoder(pretrained_path, cond_dim, max_tokens=max_tokens)
