@@ -23,6 +23,13 @@ The gap, counterfactual error minus true error, is paired per clip, so it resolv
 that ignores the instruction has gaps of zero; one that uses it does worse under a wrong instruction.
 Gaps are reported with a 95 % interval, relative to the true error, and split by noise level (diffusion
 step in the lower, middle and upper third of the schedule). Measures; asserts nothing.
+
+``--goal-image`` (models trained with the goal-image component) asks the same of the goal image, the
+episode's last frame, which shows where the block ends up: the true error is that of the goal image
+alone, and the counterfactuals are ``goal_current`` (the current frame given as the goal: the scene
+kept, the destination removed), ``goal_other`` (another episode's goal), ``language`` (the instruction's
+components instead of the goal), ``language_and_goal`` (both composed, as the sampler does) and ``none``.
+It separates "the U-Net cannot draw where a block goes" from "the text pathway does not say where".
 """
 
 from __future__ import annotations
@@ -43,12 +50,14 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 from tabletop_idm_probe import load_demos  # noqa: E402
 
 COUNTERFACTUALS = ("object", "reference", "instruction", "none")
+GOAL_COUNTERFACTUALS = ("goal_current", "goal_other", "language", "language_and_goal", "none")
 
 
 def sample_clips(demos: dict, stride: int, plan_frames: int, n: int, seed: int) -> dict:
     """`n` clips whose whole window (t, t+stride, ..., t+stride*plan_frames) lies in one episode.
 
-    Returns first (n, C, H, W), future (n, C, T, H, W), texts (n instructions) and start (n,) frame rows.
+    Returns first (n, C, H, W), future (n, C, T, H, W), texts (n instructions), start (n,) frame rows,
+    episode (n,) and goal (n, C, H, W): the last frame of the clip's episode (the goal image of training).
     """
     episode = demos["episode"]
     span = stride * plan_frames
@@ -61,7 +70,10 @@ def sample_clips(demos: dict, stride: int, plan_frames: int, n: int, seed: int) 
     frames = demos["frames"]
     future = torch.stack([frames[pick + stride * k] for k in range(1, plan_frames + 1)], dim=2)
     texts = [demos["tasks"][int(demos["task_index"][i])] for i in pick]
-    return {"first": frames[pick], "future": future, "texts": texts, "start": pick}
+    rows = torch.arange(len(episode))
+    last_row = torch.zeros(int(episode.max()) + 1, dtype=torch.long).scatter_reduce(0, episode, rows, "amax")
+    return {"first": frames[pick], "future": future, "texts": texts, "start": pick, "episode": episode[pick],
+            "goal": frames[last_row[episode[pick]]]}
 
 
 def counterfactual(text: str, kind: str, rng: random.Random, others: list[str] | None = None) -> str | None:
@@ -143,6 +155,59 @@ def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32,
     return result
 
 
+def other_episode_rows(episode: torch.Tensor, seed: int) -> torch.Tensor:
+    """For each clip, a random clip of a different episode ``(n,)``: whose goal is the ``goal_other`` one."""
+    g = torch.Generator().manual_seed(seed)
+    out = []
+    for e in episode.tolist():
+        choices = (episode != e).nonzero().flatten()
+        if len(choices) == 0:
+            raise ValueError("counterfactual 'goal_other' needs clips of at least two episodes.")
+        out.append(int(choices[torch.randint(len(choices), (1,), generator=g)]))
+    return torch.tensor(out)
+
+
+def probe_goal_image(world_model, clips: dict, seed: int, batch_size: int = 32, guidance_scale: float = 1.0) -> dict:
+    """The goal image's error and the paired gaps of `GOAL_COUNTERFACTUALS` (module docstring).
+
+    Same noise and diffusion steps as `probe_world_model` with the same seed, so its language errors are
+    comparable clip by clip. Needs a world model trained with the ``goal_image`` component.
+    """
+    from lerobot_robodreamer.conditioning import GoalRef
+    from lerobot_robodreamer.language import parse_instruction
+
+    if "goal_image" not in getattr(world_model, "goal_modalities", ()):
+        raise ValueError("--goal-image needs a world model trained with the goal_image component "
+                         f"(--policy.goal_modalities=[goal_image]); this one has {getattr(world_model, 'goal_modalities', ())}.")
+    n = len(clips["texts"])
+    g = torch.Generator().manual_seed(seed)
+    noise = torch.randn(clips["future"].shape, generator=g)
+    steps = world_model.scheduler.config.num_train_timesteps
+    t = torch.randint(0, steps, (n,), generator=g)
+    other = clips["goal"][other_episode_rows(clips["episode"], seed)]
+
+    def errors(goal_images: torch.Tensor | None, language: bool = False, goal: bool = True) -> torch.Tensor:
+        out = []
+        for s in range(0, n, batch_size):
+            sl = slice(s, s + batch_size)
+            conds = []
+            for j, text in enumerate(clips["texts"][sl]):
+                row = world_model.conditions_for(text, parse_instruction(text)) if language else []
+                conds.append(row + [GoalRef("goal_image", j)] if goal else row or [None])
+            goals = {"goal_image": goal_images[sl]} if goal else None
+            out.append(world_model.denoising_error(clips["future"][sl], clips["first"][sl], conds, noise[sl], t[sl],
+                                                   goals=goals, guidance_scale=guidance_scale))
+        return torch.cat(out)
+
+    true = errors(clips["goal"])
+    reference = true.mean().item()
+    changed = {"goal_current": errors(clips["first"]), "goal_other": errors(other),
+               "language": errors(None, language=True, goal=False),
+               "language_and_goal": errors(clips["goal"], language=True), "none": errors(None, goal=False)}
+    return {"guidance_scale": guidance_scale, "condition": "goal_image", "true_error": reference,
+            "gaps": {kind: paired_gap(changed[kind] - true, reference) for kind in GOAL_COUNTERFACTUALS}}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", type=Path, nargs="+", required=True)
@@ -151,13 +216,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--guidance-scale", type=float, default=1.0, help="1: the composed prediction; 3: the recipe's sampling")
     ap.add_argument("--whole-sentence", action="store_true", help="condition composed models on the whole instruction")
+    ap.add_argument("--goal-image", action="store_true", help="probe the goal-image component instead of the instruction")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
     from lerobot_policy_robodreamer import RoboDreamerPolicy
 
     report = {"data": str(args.data), "samples": args.samples, "seed": args.seed, "guidance_scale": args.guidance_scale,
-              "whole_sentence": args.whole_sentence,
+              "whole_sentence": args.whole_sentence, "goal_image": args.goal_image,
               "command": " ".join(["python", *sys.argv]), "checkpoints": {}}
     loaded: dict[int, dict] = {}
     for path in args.checkpoint:
@@ -167,8 +233,11 @@ def main() -> None:
         if cfg.image_size not in loaded:
             loaded[cfg.image_size] = load_demos(args.data, cfg.image_size)
         clips = sample_clips(loaded[cfg.image_size], cfg.frame_stride, cfg.plan_frames, args.samples, args.seed)
-        result = probe_world_model(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale,
-                                   whole_sentence=args.whole_sentence)
+        if args.goal_image:
+            result = probe_goal_image(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale)
+        else:
+            result = probe_world_model(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale,
+                                       whole_sentence=args.whole_sentence)
         result.update(composition=cfg.composition, goal_modalities=list(cfg.goal_modalities), clips=len(clips["texts"]),
                       seconds=round(time.time() - start, 1))
         report["checkpoints"][str(path)] = result

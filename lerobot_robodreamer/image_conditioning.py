@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 GOAL_MODALITIES = ("goal_image", "goal_sketch")
@@ -126,9 +127,16 @@ class GoalEncoder(nn.Module):
     """One image encoder shared by the goal modalities, plus a learned embedding per modality.
 
     forward(images (B, 3, S, S) in [-1, 1], modality) -> tokens (B, L, cond_dim), mask (B, L) all True.
+
+    normalize: layer-normalise every token (no parameters) before the modality embedding. Why: text tokens
+    reach the U-Net at about unit scale, but a conv encoder trained from scratch starts at about a tenth of
+    it, most of that a bias common to every image. Measured on the CPU recipe's RoboDreamer after 2000 steps
+    without it: goal tokens had an RMS of 0.07 (the null token's 0.06, text 0.66) and varied across goal
+    images by 0.004 (text across components: 0.37), and swapping the goal image changed the denoising error
+    by under 1e-6 (`benchmarks/tabletop_grounding_probe.py --goal-image`): the goal was a second null token.
     """
 
-    def __init__(self, backbone: nn.Module, modalities: tuple[str, ...], cond_dim: int):
+    def __init__(self, backbone: nn.Module, modalities: tuple[str, ...], cond_dim: int, normalize: bool = True):
         super().__init__()
         unknown = set(modalities) - set(GOAL_MODALITIES)
         if unknown or not modalities:
@@ -136,9 +144,13 @@ class GoalEncoder(nn.Module):
         self.backbone = backbone
         self.modalities = tuple(modalities)
         self.modality_embedding = nn.Parameter(torch.zeros(len(modalities), cond_dim))
+        self.normalize = normalize
 
     def forward(self, images: Tensor, modality: str) -> tuple[Tensor, Tensor]:
-        tokens = self.backbone(images) + self.modality_embedding[self.modalities.index(modality)]
+        tokens = self.backbone(images)  # (B, L, cond_dim)
+        if self.normalize:
+            tokens = F.layer_norm(tokens, tokens.shape[-1:])
+        tokens = tokens + self.modality_embedding[self.modalities.index(modality)]
         return tokens, torch.ones(tokens.shape[:2], dtype=torch.bool, device=tokens.device)
 
 
@@ -148,7 +160,7 @@ def sketch_to_encoder_input(sketch: Tensor) -> Tensor:
 
 
 def make_goal_encoder(kind: str, modalities: tuple[str, ...], cond_dim: int, image_size: int, path: str | None = None,
-                      channels: tuple[int, ...] = (16, 32, 64)) -> GoalEncoder:
+                      channels: tuple[int, ...] = (16, 32, 64), normalize: bool = True) -> GoalEncoder:
     if kind == "conv":
         backbone: nn.Module = ConvImageEncoder(cond_dim, image_size, tuple(channels))
     elif kind == "vae":
@@ -157,4 +169,4 @@ def make_goal_encoder(kind: str, modalities: tuple[str, ...], cond_dim: int, ima
         backbone = VAEImageEncoder(path, cond_dim, image_size)
     else:
         raise ValueError(f"Unknown image condition encoder {kind!r}: expected one of {IMAGE_ENCODERS}.")
-    return GoalEncoder(backbone, modalities, cond_dim)
+    return GoalEncoder(backbone, modalities, cond_dim, normalize)

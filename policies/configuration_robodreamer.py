@@ -126,6 +126,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     image_condition_encoder: str = "conv"  # "conv" (trains from scratch) or "vae" (frozen diffusers AutoencoderKL)
     image_condition_encoder_path: str | None = None  # local AutoencoderKL directory for "vae" (paper: SD's VAE)
     image_condition_channels: tuple[int, ...] = (16, 32, 64)  # the "conv" encoder's strided conv widths
+    # Layer-normalise the goal tokens (no parameters). Without it, a conv encoder trained from scratch sent
+    # tokens about as small as the null token, and the CPU recipe's world model ignored the goal image
+    # (image_conditioning.GoalEncoder). False only reproduces checkpoints trained before the fix.
+    goal_token_norm: bool = True
     goal_condition_prob: float = 0.5  # training: each goal modality joins the random subset S' this often
     goal_only_prob: float = 0.2  # training: ...and then the language components are left out this often
     plan_with: tuple[str, ...] = ("language", "goal_image", "goal_sketch")  # components composed at inference,

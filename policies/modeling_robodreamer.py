@@ -270,7 +270,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
     if config.goal_modalities:
         goal_encoder = make_goal_encoder(config.image_condition_encoder, config.goal_modalities, config.cond_dim,
                                          config.image_size, config.image_condition_encoder_path,
-                                         config.image_condition_channels)
+                                         config.image_condition_channels, config.goal_token_norm)
     perceiver = None
     if config.use_perceiver:
         perceiver = PerceiverResampler(config.cond_dim, config.perceiver_latents, config.perceiver_layers,

@@ -58,6 +58,9 @@ def test_clips_are_windows_of_one_episode_at_the_plan_stride(probe, synthetic_da
         torch.testing.assert_close(clips["first"][i], demos["frames"][start])
         torch.testing.assert_close(clips["future"][i, :, 3], demos["frames"][start + 12])
         assert clips["texts"][i] == demos["tasks"][int(demos["task_index"][start])]
+        episode = demos["episode"] == demos["episode"][start]
+        torch.testing.assert_close(clips["goal"][i], demos["frames"][episode.nonzero().max()])  # the episode's last frame
+        assert clips["episode"][i] == demos["episode"][start]
     with pytest.raises(ValueError, match="No episode is longer"):
         probe.sample_clips(demos, stride=10, plan_frames=4, n=4, seed=0)  # 24-frame episodes, 40-step window
 
@@ -147,3 +150,45 @@ def test_language_blind_model_has_zero_text_gaps(probe):
     for kind in ("object", "reference", "instruction"):
         assert result["gaps"][kind]["gap"] == 0.0
     assert result["gaps"]["none"]["gap"] != 0.0
+
+
+def goal_clips(n: int, seed: int) -> dict:
+    """Clips of n episodes whose plan ends on their own (random) goal image; the current frame is blank."""
+    g = torch.Generator().manual_seed(seed)
+    goal = torch.rand(n, 3, 8, 8, generator=g)
+    future = torch.zeros(n, 3, 2, 8, 8)
+    future[:, :, -1] = goal
+    return {"first": torch.zeros(n, 3, 8, 8), "future": future, "goal": goal, "episode": torch.arange(n),
+            "texts": ["move red block near blue block"] * n}
+
+
+class ReadsTheGoal(ReadsTheRelation):
+    """Error 0.5 when a goal-image condition carries the clip's own goal (its plan's last frame), else 1.0."""
+
+    goal_modalities = ("goal_image",)
+
+    def denoising_error(self, future, first, conditions, noise, timesteps, goals=None, guidance_scale=1.0):
+        from lerobot_robodreamer.conditioning import GoalRef
+
+        out = []
+        for i, row in enumerate(conditions):
+            refs = [c for c in row if isinstance(c, GoalRef)]
+            own = any(torch.equal(goals[c.modality][c.row], future[i, :, -1]) for c in refs)
+            out.append(0.5 if own else 1.0)
+        return torch.tensor(out)
+
+
+def test_goal_image_gaps_measure_whether_the_goal_is_read(probe):
+    clips = goal_clips(12, seed=0)
+    result = probe.probe_goal_image(ReadsTheGoal("compositional"), clips, seed=0, batch_size=5)  # rows index a batch
+    gaps = result["gaps"]
+    assert result["true_error"] == 0.5 and result["condition"] == "goal_image"
+    for kind in ("goal_current", "goal_other", "language", "none"):  # each removes the clip's own goal
+        assert gaps[kind]["gap"] == pytest.approx(0.5), kind
+    assert gaps["language_and_goal"]["gap"] == 0.0  # the goal is still there
+    others = probe.other_episode_rows(torch.tensor([0, 0, 1, 2]), seed=0)
+    assert all(int(o) in ({2, 3} if i < 2 else {0, 1, 2, 3} - {i}) for i, o in enumerate(others))
+    with pytest.raises(ValueError, match="at least two episodes"):
+        probe.other_episode_rows(torch.tensor([4, 4]), seed=0)
+    with pytest.raises(ValueError, match="goal_image component"):
+        probe.probe_goal_image(ReadsTheRelation("compositional"), clips, seed=0)

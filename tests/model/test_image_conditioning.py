@@ -60,6 +60,29 @@ def test_conv_encoder_tokens_and_shared_encoder_tells_modalities_apart():
     assert sketch_to_encoder_input(torch.zeros(2, 1, 8, 8)).shape == (2, 3, 8, 8)
 
 
+def test_goal_tokens_are_normalised_so_a_small_image_difference_reaches_text_scale():
+    """A from-scratch conv encoder emits tokens far smaller than text tokens, mostly a bias common to every
+    image (the CPU recipe's world model then ignored the goal). normalize (the default) puts every token at
+    unit scale before the modality embedding; normalize=False is the encoder the earlier checkpoints had."""
+    torch.manual_seed(0)
+    kwargs = dict(channels=(8, 16))
+    normed = make_goal_encoder("conv", ("goal_image",), 16, 32, **kwargs)
+    torch.manual_seed(0)
+    raw = make_goal_encoder("conv", ("goal_image",), 16, 32, normalize=False, **kwargs)
+    with torch.no_grad():
+        normed.modality_embedding.normal_()
+        raw.modality_embedding.copy_(normed.modality_embedding)
+    images = scene(2) * 2 - 1
+    tokens = normed(images, "goal_image")[0] - normed.modality_embedding[0]
+    torch.testing.assert_close(tokens.mean(-1), torch.zeros(2, 64), atol=1e-5, rtol=0)
+    torch.testing.assert_close(tokens.var(-1, unbiased=False), torch.ones(2, 64), atol=1e-3, rtol=0)
+    features = raw.backbone(images)
+    torch.testing.assert_close(raw(images, "goal_image")[0], features + raw.modality_embedding[0])  # unchanged
+    assert features.pow(2).mean().sqrt() < 0.5  # the scale problem the normalisation removes
+    # the two images' tokens differ by more after normalisation than before
+    assert (tokens[0] - tokens[1]).abs().mean() > 2 * (features[0] - features[1]).abs().mean()
+
+
 def write_tiny_vae(path):
     from diffusers import AutoencoderKL
 
@@ -84,7 +107,8 @@ def test_vae_encoder_loads_a_local_autoencoder_kl_frozen(tmp_path, layout):
     assert tokens.shape == (2, 8 * 8, 16) and mask.all()  # two down blocks: factor 2
     with torch.no_grad():
         latents = reference.encode(image).latent_dist.mean * reference.config.scaling_factor
-    expected = backbone.project(latents.flatten(2).transpose(1, 2)) + backbone.position + enc.modality_embedding[0]
+    raw = backbone.project(latents.flatten(2).transpose(1, 2)) + backbone.position
+    expected = torch.nn.functional.layer_norm(raw, (16,)) + enc.modality_embedding[0]  # goal tokens are normalised
     torch.testing.assert_close(tokens, expected)
     tokens.sum().backward()
     assert backbone.project.weight.grad is not None

@@ -215,6 +215,23 @@ def test_goal_modalities_add_one_clamped_delta_index_and_defaults_do_not():
     assert from_feature.camera_key == CAMERA  # the goal image is never taken for the camera
 
 
+def test_goal_token_norm_reaches_the_goal_encoder_and_an_old_checkpoint_keeps_its_own(tmp_path):
+    """New configs normalise the goal tokens; a checkpoint saved with goal_token_norm=false loads that way,
+    and the flag adds no parameters (checkpoints from before it still load strictly)."""
+    image = torch.rand(2, 3, 16, 16) * 2 - 1
+    normed = goal_policy()
+    assert normed.config.goal_token_norm
+    tokens = normed.planner.world_model.denoiser.goal_encoder(image, "goal_image")[0]
+    torch.testing.assert_close(tokens.std(-1, unbiased=False), torch.ones(tokens.shape[:2]), atol=1e-3, rtol=0)
+    old = goal_policy(goal_token_norm=False)
+    assert set(old.state_dict()) == set(normed.state_dict())
+    old.save_pretrained(tmp_path)
+    loaded = RoboDreamerPolicy.from_pretrained(tmp_path)
+    assert loaded.config.goal_token_norm is False
+    encoder = loaded.planner.world_model.denoiser.goal_encoder
+    torch.testing.assert_close(encoder(image, "goal_image")[0], encoder.backbone(image) + encoder.modality_embedding[0])
+
+
 def test_the_clamped_offset_loads_the_episodes_last_frame_from_a_lerobot_dataset(synthetic_dataset):
     """LeRobot 0.6.1 clamps out-of-episode indices to the episode's last frame (and flags them as padding)."""
     from lerobot.datasets.factory import resolve_delta_timestamps
