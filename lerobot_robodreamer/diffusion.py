@@ -85,21 +85,25 @@ class VideoSampler:
 
     def guided_prediction(self, denoise: Denoiser, x: Tensor, t: Tensor, first_frame: Tensor, cond_tokens: Tensor,
                           cond_token_mask: Tensor, component_mask: Tensor, context: tuple[Tensor, ...] = (),
-                          batched: bool = True, component_weights: Tensor | None = None) -> Tensor:
+                          batched: bool = True, component_weights: Tensor | None = None,
+                          slot_inputs: dict[str, Tensor] | None = None) -> Tensor:
         """One step's guided prediction: the S predictions of x at t, composed by `compose_predictions`.
 
         x: ``(B, C, T, H, W)``; t: a scalar step; other shapes as in `sample`. Returns ``(B, C, T, H, W)``.
         """
         b, slots = cond_tokens.shape[:2]
+        slot_inputs = slot_inputs or {}
         if batched:  # ONE forward pass over all B * S (sample, condition) pairs
             rep = lambda v: v[:, None].expand(b, slots, *v.shape[1:]).reshape(b * slots, *v.shape[1:])  # noqa: E731
+            flat = {k: v.reshape(b * slots, *v.shape[2:]) for k, v in slot_inputs.items()}
             pred = denoise(rep(x), t.expand(b * slots), rep(first_frame), cond_tokens.reshape(b * slots, *cond_tokens.shape[2:]),
-                           cond_token_mask.reshape(b * slots, -1), *(rep(c) for c in context))
+                           cond_token_mask.reshape(b * slots, -1), *(rep(c) for c in context), **flat)
             pred = pred.view(b, slots, *x.shape[1:])
         else:
             t_b = t.expand(b)
             pred = torch.stack(
-                [denoise(x, t_b, first_frame, cond_tokens[:, k], cond_token_mask[:, k], *context) for k in range(slots)], dim=1
+                [denoise(x, t_b, first_frame, cond_tokens[:, k], cond_token_mask[:, k], *context,
+                         **{name: v[:, k] for name, v in slot_inputs.items()}) for k in range(slots)], dim=1
             )
         return compose_predictions(pred[:, 0], pred[:, 1:], self.guidance_scale, component_mask, component_weights)
 
@@ -117,6 +121,7 @@ class VideoSampler:
         batched: bool = True,
         context: tuple[Tensor, ...] = (),
         component_weights: Tensor | None = None,
+        slot_inputs: dict[str, Tensor] | None = None,
     ) -> Tensor:
         """Return the sampled x0 of ``shape = (B, C, T, H, W)``.
 
@@ -129,12 +134,14 @@ class VideoSampler:
                 per condition (the reference code's loop; kept to measure and to test the equivalence).
             context: further per-sample network inputs ``(B, ...)``, passed after the mask.
             component_weights: ``(B, S - 1)``; default 1 / (N + K) over the real components (eq. 6).
+            slot_inputs: network keyword inputs that differ per condition slot, ``{name: (B, S, ...)}`` (the
+                goal channels: a goal slot's image, zeros elsewhere).
         """
         device = cond_tokens.device
         x = noise.to(device) if noise is not None else torch.randn(shape, generator=generator, device=device)
         self.scheduler.set_timesteps(self.num_inference_steps, device=device)
         for t in self.scheduler.timesteps:
             guided = self.guided_prediction(denoise, x, t, first_frame, cond_tokens, cond_token_mask, component_mask,
-                                            context, batched, component_weights)
+                                            context, batched, component_weights, slot_inputs)
             x = self.scheduler.step(guided, t, x, eta=self.eta, generator=generator).prev_sample
         return x

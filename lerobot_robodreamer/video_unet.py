@@ -11,6 +11,9 @@ Design (each choice is a config field of `VideoUNetConfig`):
   (attention is quadratic in pixels; at 32x32 a full-resolution attention would dominate the CPU cost).
 - Optional temporal self-attention (paper appendix: in the last encoder and first decoder blocks).
 - The pooled condition vector is added to the time embedding, which modulates every ResBlock (FiLM).
+- Optional goal channels (``goal_channels``): a goal image (or sketch) concatenated to every noisy frame,
+  spatially aligned like the current frame, for the pass of a goal condition; zeros for every other
+  condition, so a goal stays one component of the composition. (The paper feeds goals as tokens only.)
 - Super-resolution stages of the cascade (`cascade.py`) also take the upsampled low-resolution plan on
   channels (``extra_video_channels``) and the level of the noise augmentation applied to it
   (``noise_level_conditioning``, Imagen's conditioning augmentation), which joins the time embedding.
@@ -43,6 +46,7 @@ class VideoUNetConfig:
     norm_groups: int = 8
     extra_video_channels: int = 0  # cascade super-resolution: the upsampled low-res plan, on channels
     noise_level_conditioning: bool = False  # cascade: embed the low-res input's augmentation level
+    goal_channels: int = 0  # a goal image's channels on the input (0 = goals reach the U-Net as tokens only)
 
     def __post_init__(self):
         if len(self.attention_levels) != len(self.channels):
@@ -181,7 +185,7 @@ class VideoUNet(nn.Module):
         self.pooled_cond = nn.Linear(cfg.cond_dim, embed_dim)
         # Noisy frames and the current frame, concatenated on channels (paper: 6 in, 3 out); a
         # super-resolution stage adds the upsampled low-resolution plan (9 in).
-        self.stem = PseudoConv3d(2 * cfg.in_channels + cfg.extra_video_channels, ch[0])
+        self.stem = PseudoConv3d(2 * cfg.in_channels + cfg.extra_video_channels + cfg.goal_channels, ch[0])
 
         n_levels, n_blocks = len(ch), cfg.res_blocks_per_level
         self.down = nn.ModuleList()
@@ -233,9 +237,11 @@ class VideoUNet(nn.Module):
         return x
 
     def forward(self, noisy: Tensor, timesteps: Tensor, first_frame: Tensor, tokens: Tensor, mask: Tensor,
-                extra_video: Tensor | None = None, noise_level: Tensor | None = None) -> Tensor:
+                extra_video: Tensor | None = None, noise_level: Tensor | None = None,
+                goal_image: Tensor | None = None) -> Tensor:
         """noisy (B, C, T, H, W), timesteps (B,), first_frame (B, C, H, W), tokens (B, L, D), mask (B, L);
-        extra_video (B, extra_video_channels, T, H, W) and noise_level (B,) for a super-resolution stage."""
+        extra_video (B, extra_video_channels, T, H, W) and noise_level (B,) for a super-resolution stage;
+        goal_image (B, goal_channels, H, W) with goal_channels (None = zeros: a condition without a goal)."""
         b, _, t, h, w = noisy.shape
         levels = len(self.cfg.channels)
         if h % 2 ** (levels - 1) or w % 2 ** (levels - 1):
@@ -257,6 +263,12 @@ class VideoUNet(nn.Module):
                     f"{None if extra_video is None else tuple(extra_video.shape)}."
                 )
             inputs.append(extra_video)
+        if self.cfg.goal_channels:
+            if goal_image is None:
+                goal_image = noisy.new_zeros(b, self.cfg.goal_channels, h, w)
+            if goal_image.shape != (b, self.cfg.goal_channels, h, w):
+                raise ValueError(f"goal_image must be {(b, self.cfg.goal_channels, h, w)}: got {tuple(goal_image.shape)}.")
+            inputs.append(goal_image[:, :, None].expand(-1, -1, t, -1, -1))
         x = torch.cat(inputs, dim=1)  # (B, 2C [+ C_extra], T, H, W)
         x = self.stem(x)
         # 3. down

@@ -94,6 +94,9 @@ class VideoWorldModel(nn.Module):
         self.min_snr_gamma = min_snr_gamma
         self.diffuse_residual = diffuse_residual
         self.is_super_resolution = unet_config.extra_video_channels > 0
+        self.goal_channels = unet_config.goal_channels
+        if self.goal_channels and not goal_modalities:
+            raise ValueError(f"goal_channels={self.goal_channels} need goal_modalities (the goal images they carry).")
         self.low_res_noise_aug_max = low_res_noise_aug_max
         self.low_res_noise_aug_sample = low_res_noise_aug_sample
         self.scheduler = make_scheduler(num_train_timesteps, prediction_type)
@@ -134,6 +137,20 @@ class VideoWorldModel(nn.Module):
             goal_fn=run("goal_encoder") if hasattr(d, "goal_encoder") else None, goals=goals,
             perceiver_fn=run("perceiver") if hasattr(d, "perceiver") else None,
         )
+
+    def goal_channel_inputs(self, condition_lists: list[list[Condition]], goals: dict[str, Tensor] | None,
+                            like: Tensor) -> Tensor | None:
+        """With goal channels: per condition slot, its goal image ``(B, S, C_g, H, W)`` (zeros for the null and
+        language slots, and for padding); None without goal channels. like: a frame ``(B, C, H, W)``."""
+        if not self.goal_channels:
+            return None
+        slots = max(len(row) for row in condition_lists)
+        out = like.new_zeros(len(condition_lists), slots, self.goal_channels, *like.shape[-2:])
+        for b, row in enumerate(condition_lists):
+            for k, c in enumerate(row):
+                if isinstance(c, GoalRef):
+                    out[b, k] = goals[c.modality][c.row]
+        return out
 
     # ---- training ---------------------------------------------------------------------------------------
     def to_target(self, future: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
@@ -208,7 +225,10 @@ class VideoWorldModel(nn.Module):
         is_goal = torch.tensor([isinstance(s, GoalRef) for s in flat], dtype=torch.bool, device=device)
         tokens, mask = self.encode_conditions([[s] for s in flat], use_ema=use_ema, goals=goals)  # (M, 1, L, D)
         unet = self._ema_unet if use_ema else self.denoiser.unet
-        pred = unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0], *(c[owner] for c in context))
+        goal_image = self.goal_channel_inputs([[s] for s in flat], goals, first_frame)  # (M, 1, C_g, H, W) or None
+        kwargs = {} if goal_image is None else {"goal_image": goal_image[:, 0]}
+        pred = unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0], *(c[owner] for c in context),
+                    **kwargs)
         return average_by_group(pred, owner, is_goal, len(chosen))
 
     @torch.no_grad()
@@ -235,8 +255,8 @@ class VideoWorldModel(nn.Module):
         return (pred - training_target(self.scheduler, x0, noise, timesteps)).pow(2).flatten(1).mean(1)
 
     # ---- sampling ---------------------------------------------------------------------------------------
-    def _ema_unet(self, *args: Tensor) -> Tensor:
-        return functional_call(self.denoiser.unet, self.ema.averaged("unet."), args, strict=False)
+    def _ema_unet(self, *args: Tensor, **kwargs: Tensor) -> Tensor:
+        return functional_call(self.denoiser.unet, self.ema.averaged("unet."), args, kwargs, strict=False)
 
     def sampling_conditions(self, instructions: list[str], components: list[list[str]], goal_modalities: tuple[str, ...] = (),
                             use_language: bool = True) -> list[list[Condition]]:
@@ -268,12 +288,13 @@ class VideoWorldModel(nn.Module):
             component_mask[b, : len(row) - 1] = True
         c, h, w = first_frame.shape[1:]
         context = self._low_res_context(low_res, self.low_res_noise_aug_sample, generator) if self.is_super_resolution else ()
+        goal_image = self.goal_channel_inputs(conditions, goals, first_frame)  # (B, S, C_g, H, W) or None
         sampler = VideoSampler(self.scheduler, num_inference_steps, guidance_scale)
         x0 = sampler.sample(
             self._ema_unet if use_ema else self.denoiser.unet,
             first_frame, tokens, token_mask, component_mask,
             shape=(first_frame.shape[0], c, num_frames, h, w), generator=generator, noise=noise, batched=batched,
-            context=context,
+            context=context, slot_inputs=None if goal_image is None else {"goal_image": goal_image},
         )
         return self.from_target(x0, first_frame, low_res)
 

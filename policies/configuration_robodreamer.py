@@ -130,6 +130,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     # tokens about as small as the null token, and the CPU recipe's world model ignored the goal image
     # (image_conditioning.GoalEncoder). False only reproduces checkpoints trained before the fix.
     goal_token_norm: bool = True
+    # Also give a goal condition's U-Net pass its goal image (or sketch) on the input channels, aligned with
+    # the current frame (zeros for the other conditions). Not in the paper, which feeds goals as tokens only:
+    # with tokens alone the CPU recipe's world model never read the goal (docs/results.md).
+    goal_image_channels: bool = False
     goal_condition_prob: float = 0.5  # training: each goal modality joins the random subset S' this often
     goal_only_prob: float = 0.2  # training: ...and then the language components are left out this often
     plan_with: tuple[str, ...] = ("language", "goal_image", "goal_sketch")  # components composed at inference,
@@ -233,6 +237,8 @@ class RoboDreamerConfig(PreTrainedConfig):
             raise ValueError(f"goal_image_source must be one of {GOAL_IMAGE_SOURCES}. Got {self.goal_image_source=}.")
         if self.image_condition_encoder not in ("conv", "vae"):
             raise ValueError(f"image_condition_encoder must be 'conv' or 'vae'. Got {self.image_condition_encoder=}.")
+        if self.goal_image_channels and not self.goal_modalities:
+            raise ValueError("goal_image_channels=true needs goal_modalities (e.g. --policy.goal_modalities=[goal_image]).")
         if self.goal_modalities and self.image_condition_encoder == "vae" and not self.image_condition_encoder_path:
             raise ValueError("image_condition_encoder='vae' needs image_condition_encoder_path (a local AutoencoderKL directory).")
         if not 0 <= self.sketch_canny_low <= self.sketch_canny_high:

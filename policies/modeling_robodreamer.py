@@ -261,6 +261,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         norm_groups=config.norm_groups,
         extra_video_channels=3 if config.is_super_resolution else 0,
         noise_level_conditioning=config.is_super_resolution,
+        goal_channels=3 if config.goal_image_channels else 0,  # the sketch enters as 3 channels too (HWC3)
     )
     text_encoder = make_text_encoder(
         config.text_encoder, config.cond_dim, config.text_encoder_path, config.text_vocab_size, config.text_max_tokens,

@@ -79,7 +79,8 @@ def test_training_subsets_cover_every_combination_and_language_only_draws_are_un
 
 def make_model(perceiver: bool = True, **kw) -> VideoWorldModel:
     torch.manual_seed(0)
-    unet = VideoUNetConfig(channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4)
+    unet = VideoUNetConfig(channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4,
+                           goal_channels=kw.pop("goal_channels", 0))
     modalities = kw.pop("goal_modalities", BOTH)
     model = VideoWorldModel(
         unet, HashedWordTextEncoder(16, vocab_size=256, max_tokens=8),
@@ -148,3 +149,32 @@ def test_goal_components_change_the_plan_in_one_forward_pass_per_step(monkeypatc
     assert not torch.allclose(language, with_goals)
     with pytest.raises(ValueError, match="at least one condition"):
         run(use_language=False)
+
+
+def test_goal_channels_carry_a_goal_only_into_its_own_conditions_pass():
+    """goal_channels: a goal slot's U-Net pass gets its image on the input channels; the null and language
+    passes get zeros, in training, in the probe's denoising error and in both sampler layouts."""
+    model = make_model(perceiver=False, goal_channels=3)
+    first, future, goals = batch()
+    other = {m: torch.flip(g, dims=[-1]) for m, g in goals.items()}
+    model.denoiser.goal_encoder.forward = lambda images, modality: (  # constant goal tokens: only the channels differ
+        torch.ones(len(images), 2, 16), torch.ones(len(images), 2, dtype=torch.bool))
+    noise, t = torch.randn(future.shape, generator=torch.Generator().manual_seed(1)), torch.tensor([3, 7])
+    err = lambda conds, g: model.denoising_error(future, first, conds, noise, t, goals=g)  # noqa: E731
+    language = [COMPONENTS[0], COMPONENTS[1]]
+    torch.testing.assert_close(err(language, goals), err(language, other))  # language passes never see a goal
+    image = [[GoalRef("goal_image", 0)], [GoalRef("goal_image", 1)]]
+    assert not torch.allclose(err(image, goals), err(image, other))  # a goal pass does
+    sketch = [[GoalRef("goal_sketch", 0)], [GoalRef("goal_sketch", 1)]]
+    assert not torch.allclose(err(image, goals), err(sketch, goals))  # each slot gets its own modality's image
+    slots = model.goal_channel_inputs([[None, "pick red block", GoalRef("goal_sketch", 1)], [None]], goals, first)
+    assert slots.shape == (2, 3, 3, 8, 8) and slots[:, :2].abs().sum() == 0 and slots[1].abs().sum() == 0
+    torch.testing.assert_close(slots[0, 2], goals["goal_sketch"][1])
+    run = lambda **kw: model.sample(first, INSTRUCTIONS, COMPONENTS, 2, 2, 3.0, goals=goals,  # noqa: E731
+                                    noise=torch.ones(2, 3, 2, 8, 8), **kw)
+    torch.testing.assert_close(run(batched=True), run(batched=False))
+    assert not torch.allclose(run(), model.sample(first, INSTRUCTIONS, COMPONENTS, 2, 2, 3.0, goals=other,
+                                                  noise=torch.ones(2, 3, 2, 8, 8)))
+    with pytest.raises(ValueError, match="need goal_modalities"):
+        VideoWorldModel(VideoUNetConfig(channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4,
+                                        goal_channels=3), HashedWordTextEncoder(16, vocab_size=256, max_tokens=8))

@@ -52,6 +52,21 @@ def test_condition_changes_the_prediction_and_padding_does_not():
     assert not torch.allclose(net(x, t, first, torch.randn(1, 3, 16), mask), base)
 
 
+def test_goal_channels_join_the_input_and_default_to_zeros():
+    torch.manual_seed(0)
+    net = VideoUNet(small_config(goal_channels=3))
+    for p in net.parameters():
+        if torch.count_nonzero(p) == 0:
+            torch.nn.init.normal_(p, std=0.05)
+    x, t, first = torch.randn(2, 3, 2, 16, 16), torch.tensor([10, 20]), torch.randn(2, 3, 16, 16)
+    tokens, mask = torch.randn(2, 3, 16), torch.ones(2, 3, dtype=torch.bool)
+    base = net(x, t, first, tokens, mask)
+    torch.testing.assert_close(net(x, t, first, tokens, mask, goal_image=torch.zeros(2, 3, 16, 16)), base)
+    assert not torch.allclose(net(x, t, first, tokens, mask, goal_image=torch.randn(2, 3, 16, 16)), base)
+    with pytest.raises(ValueError, match=r"goal_image must be \(2, 3, 16, 16\)"):
+        net(x, t, first, tokens, mask, goal_image=torch.zeros(2, 1, 16, 16))
+
+
 def test_bad_config_and_bad_size_are_reported():
     with pytest.raises(ValueError, match="attention_levels"):
         VideoUNetConfig(channels=(8, 16), attention_levels=(True,))

@@ -6,6 +6,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_policy_robodreamer import RoboDreamerConfig, RoboDreamerPolicy, make_robodreamer_pre_post_processors
+from lerobot_robodreamer.planner import prepare_frames
 
 CAMERA = "observation.image"
 TASKS = ["move red block near blue block", "pick red block"]
@@ -230,6 +231,24 @@ def test_goal_token_norm_reaches_the_goal_encoder_and_an_old_checkpoint_keeps_it
     assert loaded.config.goal_token_norm is False
     encoder = loaded.planner.world_model.denoiser.goal_encoder
     torch.testing.assert_close(encoder(image, "goal_image")[0], encoder.backbone(image) + encoder.modality_embedding[0])
+
+
+def test_goal_image_channels_reach_the_unet_from_a_training_batch(monkeypatch):
+    policy = goal_policy(goal_image_channels=True, goal_condition_prob=1.0, goal_only_prob=1.0)  # goals only
+    unet = policy.planner.world_model.denoiser.unet
+    assert unet.cfg.goal_channels == 3 and goal_policy().planner.world_model.denoiser.unet.cfg.goal_channels == 0
+    assert unet.stem.spatial.weight.shape[1] == 9  # noisy frame, current frame, goal
+    seen = []
+    forward = unet.forward
+    monkeypatch.setattr(unet, "forward", lambda *a, **k: (seen.append(k.get("goal_image")), forward(*a, **k))[1])
+    batch = goal_training_batch(policy)
+    loss, _ = policy.forward(batch)
+    assert torch.isfinite(loss) and seen and seen[0] is not None
+    goal = prepare_frames(batch[CAMERA][:, -1], policy.config.image_size)  # the episode's last frame, in [-1, 1]
+    images = seen[0].view(-1, 3, *goal.shape[-2:])
+    assert any(torch.allclose(img, goal[b]) for img in images for b in range(len(goal)))  # the goal image itself
+    with pytest.raises(ValueError, match="goal_image_channels=true needs goal_modalities"):
+        make_policy(goal_image_channels=True)
 
 
 def test_the_clamped_offset_loads_the_episodes_last_frame_from_a_lerobot_dataset(synthetic_dataset):
