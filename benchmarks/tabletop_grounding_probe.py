@@ -98,6 +98,33 @@ def counterfactual(text: str, kind: str, rng: random.Random, others: list[str] |
     raise ValueError(f"Unknown counterfactual {kind!r}: expected one of {COUNTERFACTUALS}.")
 
 
+def paired_noise(world_model, clips: dict, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The noise ``(n, C, T, H, W)`` and diffusion steps ``(n,)`` every condition of a probe is scored with;
+    one function, so that the instruction and goal probes of one seed pair clip by clip."""
+    g = torch.Generator().manual_seed(seed)
+    noise = torch.randn(clips["future"].shape, generator=g)
+    return noise, torch.randint(0, world_model.scheduler.config.num_train_timesteps, (len(clips["texts"]),), generator=g)
+
+
+def goal_token_stats(world_model, clips: dict, n: int = 16) -> dict:
+    """RMS of the condition tokens the U-Net is given (EMA weights), and their spread across the first `n`
+    clips: the goal image's tokens against the null token's and the language components' (the first
+    component of each clip; its colour varies). A goal whose tokens barely vary is a second null token."""
+    from lerobot_robodreamer.conditioning import GoalRef
+    from lerobot_robodreamer.language import parse_instruction
+
+    texts = clips["texts"][:n]
+    goal, _ = world_model.encode_conditions([[GoalRef("goal_image", j)] for j in range(len(texts))], use_ema=True,
+                                            goals={"goal_image": clips["goal"][:n]})
+    text, mask = world_model.encode_conditions([[world_model.conditions_for(x, parse_instruction(x))[0]] for x in texts],
+                                               use_ema=True)
+    null, _ = world_model.encode_conditions([[None]], use_ema=True)
+    rms = lambda x: x.pow(2).mean().sqrt().item()  # noqa: E731
+    goal, text = goal[:, 0], text[:, 0] * mask[:, 0, :, None]  # padded text tokens count as zeros
+    return {"clips": len(texts), "goal_rms": rms(goal), "goal_spread": rms(goal - goal.mean(0)),
+            "text_rms": rms(text[mask[:, 0]]), "text_spread": rms(text - text.mean(0)), "null_rms": rms(null[0, 0, 0])}
+
+
 def paired_gap(diff: torch.Tensor, reference: float) -> dict:
     n = len(diff)
     ci = 1.96 * diff.std().item() / n**0.5 if n > 1 else float("nan")
@@ -118,10 +145,8 @@ def probe_world_model(world_model, clips: dict, seed: int, batch_size: int = 32,
     from lerobot_robodreamer.language import parse_instruction
 
     n = len(clips["texts"])
-    g = torch.Generator().manual_seed(seed)
-    noise = torch.randn(clips["future"].shape, generator=g)
+    noise, t = paired_noise(world_model, clips, seed)
     steps = world_model.scheduler.config.num_train_timesteps
-    t = torch.randint(0, steps, (n,), generator=g)
     rng = random.Random(seed)
 
     def conditions(text: str | None) -> list:
@@ -180,10 +205,7 @@ def probe_goal_image(world_model, clips: dict, seed: int, batch_size: int = 32, 
         raise ValueError("--goal-image needs a world model trained with the goal_image component "
                          f"(--policy.goal_modalities=[goal_image]); this one has {getattr(world_model, 'goal_modalities', ())}.")
     n = len(clips["texts"])
-    g = torch.Generator().manual_seed(seed)
-    noise = torch.randn(clips["future"].shape, generator=g)
-    steps = world_model.scheduler.config.num_train_timesteps
-    t = torch.randint(0, steps, (n,), generator=g)
+    noise, t = paired_noise(world_model, clips, seed)
     other = clips["goal"][other_episode_rows(clips["episode"], seed)]
 
     def errors(goal_images: torch.Tensor | None, language: bool = False, goal: bool = True) -> torch.Tensor:
@@ -235,6 +257,7 @@ def main() -> None:
         clips = sample_clips(loaded[cfg.image_size], cfg.frame_stride, cfg.plan_frames, args.samples, args.seed)
         if args.goal_image:
             result = probe_goal_image(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale)
+            result["token_stats"] = goal_token_stats(policy.planner.world_model, clips)
         else:
             result = probe_world_model(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale,
                                        whole_sentence=args.whole_sentence)

@@ -131,8 +131,8 @@ class GoalEncoder(nn.Module):
     normalize: layer-normalise every token (no parameters) before the modality embedding. Why: text tokens
     reach the U-Net at about unit scale, but a conv encoder trained from scratch starts at about a tenth of
     it, most of that a bias common to every image. Measured on the CPU recipe's RoboDreamer after 2000 steps
-    without it: goal tokens had an RMS of 0.07 (the null token's 0.06, text 0.66) and varied across goal
-    images by 0.004 (text across components: 0.37), and swapping the goal image changed the denoising error
+    without it: goal tokens had an RMS of 0.07 (the null token's 0.06, text 0.65) and varied across goal
+    images by 0.004 (text across components: 0.42), and swapping the goal image changed the denoising error
     by under 1e-6 (`benchmarks/tabletop_grounding_probe.py --goal-image`): the goal was a second null token.
     """
 

@@ -192,3 +192,37 @@ def test_goal_image_gaps_measure_whether_the_goal_is_read(probe):
         probe.other_episode_rows(torch.tensor([4, 4]), seed=0)
     with pytest.raises(ValueError, match="goal_image component"):
         probe.probe_goal_image(ReadsTheRelation("compositional"), clips, seed=0)
+
+
+
+def test_goal_token_stats_see_a_goal_that_does_not_vary(probe):
+    """The same goal image for every clip has zero spread; different ones do not; the null token's RMS is its own."""
+    from lerobot_robodreamer.image_conditioning import make_goal_encoder
+    from lerobot_robodreamer.text_encoding import make_text_encoder
+    from lerobot_robodreamer.video_unet import VideoUNetConfig
+    from lerobot_robodreamer.world_model import VideoWorldModel
+
+    torch.manual_seed(0)
+    cfg = VideoUNetConfig(channels=(16, 32), attention_levels=(False, True), cond_dim=32, norm_groups=4)
+    model = VideoWorldModel(cfg, make_text_encoder("hashed", 32, None, 512, 16), num_train_timesteps=50,
+                            goal_encoder=make_goal_encoder("conv", ("goal_image",), 32, 8, channels=(8,)),
+                            goal_modalities=("goal_image",))
+    clips = goal_clips(6, seed=0)
+    clips["texts"] = [f"move {c} block near blue block" for c in ("red", "green", "yellow")] * 2
+    varied = probe.goal_token_stats(model, clips, n=4)
+    assert varied["clips"] == 4 and varied["goal_spread"] > 0 and varied["text_spread"] > 0
+    assert varied["null_rms"] == pytest.approx(model.ema.shadow("null_token").pow(2).mean().sqrt().item())
+    clips["goal"] = clips["goal"][:1].expand(6, -1, -1, -1)  # one goal image for all
+    same = probe.goal_token_stats(model, clips, n=4)
+    assert same["goal_spread"] == pytest.approx(0.0, abs=1e-6) and same["goal_rms"] > 0
+
+
+def test_paired_noise_is_shared_by_both_probes(probe):
+    clips = goal_clips(5, seed=0)
+    model = ReadsTheGoal("compositional")
+    noise, t = probe.paired_noise(model, clips, seed=3)
+    again, t_again = probe.paired_noise(model, clips, seed=3)
+    assert noise.shape == clips["future"].shape and t.shape == (5,) and (t < 30).all()
+    torch.testing.assert_close(noise, again)
+    torch.testing.assert_close(t, t_again)
+    assert not torch.equal(probe.paired_noise(model, clips, seed=4)[0], noise)
