@@ -41,16 +41,35 @@ def load_recipe(name: str) -> dict:
     return json.loads(path.read_text())
 
 
-def run(cmd: list[str], out: Path, log: Path) -> None:
+def run(cmd: list[str], out: Path, log: Path, stop_when=None) -> None:
+    """Run `cmd` with its output in `log`. `stop_when` (a no-argument predicate, polled every few seconds)
+    ends the command early, and successfully, once it holds: how a run is stopped at a checkpoint."""
     with (out / "commands.log").open("a") as f:
         f.write(shlex.join(cmd) + "\n")
     print("$", shlex.join(cmd), flush=True)
     start = time.time()
     with log.open("w") as f:
-        proc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+        while True:
+            try:
+                proc.wait(timeout=None if stop_when is None else 5)
+                break
+            except subprocess.TimeoutExpired:
+                if stop_when():
+                    proc.terminate()
+                    proc.wait()
+                    print(f"  stopped as asked after {time.time() - start:.0f} s (log: {log})", flush=True)
+                    return
     if proc.returncode:
         raise SystemExit(f"failed ({proc.returncode}) after {time.time() - start:.0f} s; log: {log}\n" + log.read_text()[-3000:])
     print(f"  done in {time.time() - start:.0f} s (log: {log})", flush=True)
+
+
+def last_checkpoint_step(run_dir: Path) -> int | None:
+    """The step of a lerobot-train run's complete last checkpoint: lerobot points `checkpoints/last` at a
+    step folder only after that checkpoint is fully written."""
+    last = run_dir / "checkpoints" / "last"
+    return int(last.resolve().name) if last.exists() else None
 
 
 def checkpoint_dir(out: Path, method: str, seed: int, step: int | None = None) -> Path:
@@ -91,10 +110,28 @@ def cmd_train(recipe: dict, out: Path, args) -> None:
     that method's checkpoint (same seed, ``init_from.step``) with ``--policy.path`` and its own flags, steps
     and batch size (e.g. the inverse dynamics alone, ``--policy.train_parts=[inverse_dynamics]``). Its
     ``seed_offset`` is added to lerobot-train's ``--seed``: a stage that continues the same part at the same
-    batch size would otherwise replay the first stage's sample order and noise draws exactly."""
+    batch size would otherwise replay the first stage's sample order and noise draws exactly.
+
+    ``--stop-at STEP`` ends the run once that step's checkpoint is written: the first stages keep their
+    1500-step schedule and stop after the step-1000 checkpoint the table evaluates. ``--resume`` continues a
+    stopped run from its last checkpoint."""
     t, m = recipe["train"], recipe["methods"][args.method]
     data = Path(args.data) if args.data else out / "data"
     run_dir = out / "train" / f"{args.method}_s{args.seed}"
+    stop_at = getattr(args, "stop_at", None)
+    stop_when = None if stop_at is None else (lambda: (last_checkpoint_step(run_dir) or 0) >= stop_at)
+    if getattr(args, "resume", False):
+        # lerobot-train's own resume: the run's saved config, optimizer, scheduler and data order, so the
+        # continued run is the one that was stopped (its learning-rate schedule included).
+        config = run_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+        if not config.is_file():
+            raise SystemExit(f"--resume: {run_dir} has no checkpoint to resume from (no {config})")
+        if stop_when is not None and stop_when():
+            print(f"{run_dir} already has its step-{stop_at} checkpoint; nothing to resume")
+            return
+        run([str(BIN / "lerobot-train"), f"--config_path={config}", "--resume=true"], out,
+            out / "train" / f"{args.method}_s{args.seed}_resume{last_checkpoint_step(run_dir)}.log", stop_when)
+        return
     init = m.get("init_from")
     if init:
         source = checkpoint_dir(out, init["method"], args.seed, init["step"])
@@ -108,7 +145,7 @@ def cmd_train(recipe: dict, out: Path, args) -> None:
              f"--output_dir={run_dir}", f"--steps={steps}", f"--batch_size={m.get('batch_size', t['batch_size'])}",
              f"--save_freq={m.get('save_freq', t.get('save_freq', steps))}", f"--seed={args.seed + m.get('seed_offset', 0)}"]
     (out / "train").mkdir(parents=True, exist_ok=True)
-    run([str(BIN / "lerobot-train"), *flags], out, out / "train" / f"{args.method}_s{args.seed}.log")
+    run([str(BIN / "lerobot-train"), *flags], out, out / "train" / f"{args.method}_s{args.seed}.log", stop_when)
 
 
 def cmd_eval(recipe: dict, out: Path, args) -> None:
@@ -221,6 +258,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=None, help="override the recipe's training steps")
     ap.add_argument("--data", default=None, help="an existing demonstrations dataset root")
+    ap.add_argument("--stop-at", type=int, default=None,
+                    help="train: stop once the checkpoint of this step is written (the schedule keeps its length)")
+    ap.add_argument("--resume", action="store_true", help="train: continue a stopped run from its last checkpoint")
     ap.add_argument("--videos", action="store_true", help="eval: also write the imagined plans (pred_episode_N.mp4)")
     args = ap.parse_args()
     recipe = load_recipe(args.recipe)

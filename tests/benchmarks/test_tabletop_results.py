@@ -117,12 +117,14 @@ def recorded_train(results, monkeypatch):
     """The CPU recipe, and a cmd_train(method, seed) that records its lerobot-train command instead of running it."""
     recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
     commands = []
-    monkeypatch.setattr(results, "run", lambda cmd, out, log: commands.append(cmd))
+    monkeypatch.setattr(results, "run", lambda cmd, out, log, stop_when=None: commands.append((cmd, stop_when)))
 
-    def train(out, method: str, seed: int) -> list[str]:
-        args = SimpleNamespace(method=method, seed=seed, steps=None, data=None)
+    def train(out, method: str, seed: int, **options) -> list[str]:
+        args = SimpleNamespace(method=method, seed=seed, steps=None, data=None, **options)
         results.cmd_train(recipe, out, args)
-        return commands[-1][1:]
+        return commands[-1][0][1:]
+
+    train.commands = commands
 
     return recipe, train
 
@@ -155,3 +157,68 @@ def test_a_third_stage_chains_on_the_second_and_draws_a_new_sample_order(results
     assert offset and f"--seed={3 + offset}" in flags and "--seed=3" not in flags
     assert f"--policy.path={source}" in flags and "--policy.train_parts=[world_model]" in flags
     assert f"--output_dir={tmp_path / 'train' / 'robodreamer_wm_s3'}" in flags
+
+
+def fake_run_checkpoints(run_dir: Path, *steps: int) -> None:
+    """lerobot-train's checkpoint folders for `steps`, with `last` pointing at the latest (as it leaves them)."""
+    for step in steps:
+        (run_dir / "checkpoints" / f"{step:06d}" / "pretrained_model").mkdir(parents=True)
+    last = run_dir / "checkpoints" / "last"
+    if last.is_symlink():
+        last.unlink()
+    last.symlink_to(f"{max(steps):06d}")
+    (last / "pretrained_model" / "train_config.json").write_text("{}")
+
+
+def test_last_checkpoint_step_follows_lerobots_last_link(results, tmp_path):
+    run_dir = tmp_path / "run"
+    assert results.last_checkpoint_step(run_dir) is None
+    fake_run_checkpoints(run_dir, 500)
+    assert results.last_checkpoint_step(run_dir) == 500
+    fake_run_checkpoints(run_dir, 1000)
+    assert results.last_checkpoint_step(run_dir) == 1000
+
+
+def test_stop_at_ends_training_once_that_checkpoint_exists(results, tmp_path, monkeypatch):
+    """`--stop-at 1000` hands run() a predicate that holds only once the step-1000 checkpoint is complete."""
+    _, train = recorded_train(results, monkeypatch)
+    flags = train(tmp_path, "robodreamer", 2, stop_at=1000)
+    assert "--steps=1500" in flags  # the schedule keeps its length
+    stop_when = train.commands[-1][1]
+    run_dir = tmp_path / "train" / "robodreamer_s2"
+    assert not stop_when()
+    fake_run_checkpoints(run_dir, 500)
+    assert not stop_when()
+    fake_run_checkpoints(run_dir, 1000)
+    assert stop_when()
+    train(tmp_path, "robodreamer", 2)
+    assert train.commands[-1][1] is None  # no --stop-at: the run goes to its end
+
+
+def test_resume_continues_the_stopped_run_with_lerobots_own_resume(results, tmp_path, monkeypatch):
+    _, train = recorded_train(results, monkeypatch)
+    run_dir = tmp_path / "train" / "robodreamer_s1"
+    with pytest.raises(SystemExit, match="robodreamer_s1 has no checkpoint to resume from"):
+        train(tmp_path, "robodreamer", 1, resume=True)
+    fake_run_checkpoints(run_dir, 500)
+    flags = train(tmp_path, "robodreamer", 1, resume=True, stop_at=1000)
+    assert flags == [f"--config_path={run_dir / 'checkpoints' / 'last' / 'pretrained_model' / 'train_config.json'}", "--resume=true"]
+    fake_run_checkpoints(run_dir, 1000)
+    before = len(train.commands)
+    results.cmd_train(json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text()), tmp_path,
+                      SimpleNamespace(method="robodreamer", seed=1, steps=None, data=None, resume=True, stop_at=1000))
+    assert len(train.commands) == before  # already at the step asked for: nothing is run
+
+
+def test_run_stops_a_command_when_asked_and_reports_a_failing_one(results, tmp_path):
+    import sys
+    import time
+
+    start = time.time()
+    results.run([sys.executable, "-c", "import time; time.sleep(60)"], tmp_path, tmp_path / "sleep.log", stop_when=lambda: True)
+    assert time.time() - start < 30  # terminated at the first poll, not after the minute
+    assert "time.sleep(60)" in (tmp_path / "commands.log").read_text()
+    results.run([sys.executable, "-c", "print('ok')"], tmp_path, tmp_path / "ok.log")
+    assert (tmp_path / "ok.log").read_text().strip() == "ok"
+    with pytest.raises(SystemExit, match="failed \\(3\\)"):
+        results.run([sys.executable, "-c", "import sys; print('bad input'); sys.exit(3)"], tmp_path, tmp_path / "bad.log")
