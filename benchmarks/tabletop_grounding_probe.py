@@ -30,6 +30,9 @@ alone, and the counterfactuals are ``goal_current`` (the current frame given as 
 kept, the destination removed), ``goal_other`` (another episode's goal), ``language`` (the instruction's
 components instead of the goal), ``language_and_goal`` (both composed, as the sampler does) and ``none``.
 It separates "the U-Net cannot draw where a block goes" from "the text pathway does not say where".
+``--goal-sketch`` asks it of the goal sketch: the same images, each made into the model's sketch input
+exactly as in training (Canny at the demonstrations' resolution, then resized; the policy's own
+`_goal_inputs`), so ``goal_current`` is the current frame's sketch.
 """
 
 from __future__ import annotations
@@ -57,7 +60,8 @@ def sample_clips(demos: dict, stride: int, plan_frames: int, n: int, seed: int) 
     """`n` clips whose whole window (t, t+stride, ..., t+stride*plan_frames) lies in one episode.
 
     Returns first (n, C, H, W), future (n, C, T, H, W), texts (n instructions), start (n,) frame rows,
-    episode (n,) and goal (n, C, H, W): the last frame of the clip's episode (the goal image of training).
+    episode (n,), goal (n, C, H, W): the last frame of the clip's episode (the goal image of training),
+    and goal_row (n,): that frame's row.
     """
     episode = demos["episode"]
     span = stride * plan_frames
@@ -72,8 +76,9 @@ def sample_clips(demos: dict, stride: int, plan_frames: int, n: int, seed: int) 
     texts = [demos["tasks"][int(demos["task_index"][i])] for i in pick]
     rows = torch.arange(len(episode))
     last_row = torch.zeros(int(episode.max()) + 1, dtype=torch.long).scatter_reduce(0, episode, rows, "amax")
+    goal_row = last_row[episode[pick]]
     return {"first": frames[pick], "future": future, "texts": texts, "start": pick, "episode": episode[pick],
-            "goal": frames[last_row[episode[pick]]]}
+            "goal": frames[goal_row], "goal_row": goal_row}
 
 
 def counterfactual(text: str, kind: str, rng: random.Random, others: list[str] | None = None) -> str | None:
@@ -106,16 +111,16 @@ def paired_noise(world_model, clips: dict, seed: int) -> tuple[torch.Tensor, tor
     return noise, torch.randint(0, world_model.scheduler.config.num_train_timesteps, (len(clips["texts"]),), generator=g)
 
 
-def goal_token_stats(world_model, clips: dict, n: int = 16) -> dict:
+def goal_token_stats(world_model, clips: dict, n: int = 16, modality: str = "goal_image") -> dict:
     """RMS of the condition tokens the U-Net is given (EMA weights), and their spread across the first `n`
-    clips: the goal image's tokens against the null token's and the language components' (the first
+    clips: the goal modality's tokens against the null token's and the language components' (the first
     component of each clip; its colour varies). A goal whose tokens barely vary is a second null token."""
     from lerobot_robodreamer.conditioning import GoalRef
     from lerobot_robodreamer.language import parse_instruction
 
     texts = clips["texts"][:n]
-    goal, _ = world_model.encode_conditions([[GoalRef("goal_image", j)] for j in range(len(texts))], use_ema=True,
-                                            goals={"goal_image": clips["goal"][:n]})
+    goal, _ = world_model.encode_conditions([[GoalRef(modality, j)] for j in range(len(texts))], use_ema=True,
+                                            goals={modality: goal_inputs(clips, modality)[0][:n]})
     text, mask = world_model.encode_conditions([[world_model.conditions_for(x, parse_instruction(x))[0]] for x in texts],
                                                use_ema=True)
     null, _ = world_model.encode_conditions([[None]], use_ema=True)
@@ -192,21 +197,43 @@ def other_episode_rows(episode: torch.Tensor, seed: int) -> torch.Tensor:
     return torch.tensor(out)
 
 
-def probe_goal_image(world_model, clips: dict, seed: int, batch_size: int = 32, guidance_scale: float = 1.0) -> dict:
-    """The goal image's error and the paired gaps of `GOAL_COUNTERFACTUALS` (module docstring).
+def goal_inputs(clips: dict, modality: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """The model inputs of `modality` for each clip's goal and for its current frame ``(n, C, S, S)``: the
+    frames themselves for ``goal_image``; for ``goal_sketch`` what `add_goal_sketches` made of them."""
+    if modality == "goal_image":
+        return clips["goal"], clips["first"]
+    if "goal_sketch" not in clips:
+        raise ValueError(f"probing {modality!r} needs the clips' sketches (add_goal_sketches); the clips have {sorted(clips)}.")
+    return clips["goal_sketch"], clips["current_sketch"]
+
+
+def add_goal_sketches(clips: dict, native_frames: torch.Tensor, to_inputs) -> dict:
+    """`clips` plus ``goal_sketch`` and ``current_sketch``: `to_inputs` (images ``(n, 3, H, W)`` in [0, 1] at
+    the demonstrations' resolution -> ``{modality: input}``, the policy's `_goal_inputs`) applied to the
+    goal and current frames of `native_frames` ``(N, 3, H, W)`` in [-1, 1], so Canny sees what training saw."""
+    goal_rows, first_rows = clips["goal_row"], clips["start"]
+    sketch = lambda rows: to_inputs((native_frames[rows] + 1) / 2)["goal_sketch"]  # noqa: E731
+    return {**clips, "goal_sketch": sketch(goal_rows), "current_sketch": sketch(first_rows)}
+
+
+def probe_goal(world_model, clips: dict, seed: int, batch_size: int = 32, guidance_scale: float = 1.0,
+               modality: str = "goal_image") -> dict:
+    """The goal component's error and the paired gaps of `GOAL_COUNTERFACTUALS` (module docstring), for
+    ``goal_image`` or ``goal_sketch`` (`goal_inputs`).
 
     Same noise and diffusion steps as `probe_world_model` with the same seed, so its language errors are
-    comparable clip by clip. Needs a world model trained with the ``goal_image`` component.
+    comparable clip by clip. Needs a world model trained with that goal component.
     """
     from lerobot_robodreamer.conditioning import GoalRef
     from lerobot_robodreamer.language import parse_instruction
 
-    if "goal_image" not in getattr(world_model, "goal_modalities", ()):
-        raise ValueError("--goal-image needs a world model trained with the goal_image component "
-                         f"(--policy.goal_modalities=[goal_image]); this one has {getattr(world_model, 'goal_modalities', ())}.")
+    if modality not in getattr(world_model, "goal_modalities", ()):
+        raise ValueError(f"--{modality.replace('_', '-')} needs a world model trained with the {modality} component "
+                         f"(--policy.goal_modalities=[{modality}]); this one has {getattr(world_model, 'goal_modalities', ())}.")
     n = len(clips["texts"])
     noise, t = paired_noise(world_model, clips, seed)
-    other = clips["goal"][other_episode_rows(clips["episode"], seed)]
+    goal, current = goal_inputs(clips, modality)
+    other = goal[other_episode_rows(clips["episode"], seed)]
 
     def errors(goal_images: torch.Tensor | None, language: bool = False, goal: bool = True) -> torch.Tensor:
         out = []
@@ -215,19 +242,25 @@ def probe_goal_image(world_model, clips: dict, seed: int, batch_size: int = 32, 
             conds = []
             for j, text in enumerate(clips["texts"][sl]):
                 row = world_model.conditions_for(text, parse_instruction(text)) if language else []
-                conds.append(row + [GoalRef("goal_image", j)] if goal else row or [None])
-            goals = {"goal_image": goal_images[sl]} if goal else None
+                conds.append(row + [GoalRef(modality, j)] if goal else row or [None])
+            goals = {modality: goal_images[sl]} if goal else None
             out.append(world_model.denoising_error(clips["future"][sl], clips["first"][sl], conds, noise[sl], t[sl],
                                                    goals=goals, guidance_scale=guidance_scale))
         return torch.cat(out)
 
-    true = errors(clips["goal"])
+    true = errors(goal)
     reference = true.mean().item()
-    changed = {"goal_current": errors(clips["first"]), "goal_other": errors(other),
+    changed = {"goal_current": errors(current), "goal_other": errors(other),
                "language": errors(None, language=True, goal=False),
-               "language_and_goal": errors(clips["goal"], language=True), "none": errors(None, goal=False)}
-    return {"guidance_scale": guidance_scale, "condition": "goal_image", "true_error": reference,
+               "language_and_goal": errors(goal, language=True), "none": errors(None, goal=False)}
+    return {"guidance_scale": guidance_scale, "condition": modality, "true_error": reference,
             "gaps": {kind: paired_gap(changed[kind] - true, reference) for kind in GOAL_COUNTERFACTUALS}}
+
+
+def native_resolution(root: Path) -> int:
+    """The side of the demonstrations' stored frames (``observation.image``), from the dataset's info.json."""
+    feature = json.loads((Path(root) / "meta" / "info.json").read_text())["features"]["observation.image"]
+    return int(feature["shape"][feature["names"].index("height")])
 
 
 def main() -> None:
@@ -239,15 +272,19 @@ def main() -> None:
     ap.add_argument("--guidance-scale", type=float, default=1.0, help="1: the composed prediction; 3: the recipe's sampling")
     ap.add_argument("--whole-sentence", action="store_true", help="condition composed models on the whole instruction")
     ap.add_argument("--goal-image", action="store_true", help="probe the goal-image component instead of the instruction")
+    ap.add_argument("--goal-sketch", action="store_true", help="probe the goal-sketch component instead of the instruction")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
+    if args.goal_image and args.goal_sketch:
+        ap.error("--goal-image and --goal-sketch probe one goal component each; give one of them")
 
     from lerobot_policy_robodreamer import RoboDreamerPolicy
+    from lerobot_policy_robodreamer.processor_robodreamer import GOAL_IMAGE_KEY
 
     report = {"data": str(args.data), "samples": args.samples, "seed": args.seed, "guidance_scale": args.guidance_scale,
-              "whole_sentence": args.whole_sentence, "goal_image": args.goal_image,
+              "whole_sentence": args.whole_sentence, "goal_image": args.goal_image, "goal_sketch": args.goal_sketch,
               "command": " ".join(["python", *sys.argv]), "checkpoints": {}}
-    loaded: dict[int, dict] = {}
+    loaded: dict = {}  # the demonstrations per image size, and at their own resolution ("native")
     for path in args.checkpoint:
         start = time.time()
         policy = RoboDreamerPolicy.from_pretrained(path).eval()
@@ -255,9 +292,16 @@ def main() -> None:
         if cfg.image_size not in loaded:
             loaded[cfg.image_size] = load_demos(args.data, cfg.image_size)
         clips = sample_clips(loaded[cfg.image_size], cfg.frame_stride, cfg.plan_frames, args.samples, args.seed)
-        if args.goal_image:
-            result = probe_goal_image(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale)
-            result["token_stats"] = goal_token_stats(policy.planner.world_model, clips)
+        modality = "goal_sketch" if args.goal_sketch else "goal_image" if args.goal_image else None
+        if modality == "goal_sketch":
+            if "native" not in loaded:
+                loaded["native"] = load_demos(args.data, native_resolution(args.data))
+            with torch.no_grad():
+                clips = add_goal_sketches(clips, loaded["native"]["frames"],
+                                          lambda images: policy._goal_inputs({GOAL_IMAGE_KEY: images}))
+        if modality:
+            result = probe_goal(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale, modality=modality)
+            result["token_stats"] = goal_token_stats(policy.planner.world_model, clips, modality=modality)
         else:
             result = probe_world_model(policy.planner.world_model, clips, args.seed, guidance_scale=args.guidance_scale,
                                        whole_sentence=args.whole_sentence)

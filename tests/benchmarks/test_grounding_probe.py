@@ -60,6 +60,7 @@ def test_clips_are_windows_of_one_episode_at_the_plan_stride(probe, synthetic_da
         assert clips["texts"][i] == demos["tasks"][int(demos["task_index"][start])]
         episode = demos["episode"] == demos["episode"][start]
         torch.testing.assert_close(clips["goal"][i], demos["frames"][episode.nonzero().max()])  # the episode's last frame
+        assert clips["goal_row"][i] == episode.nonzero().max()
         assert clips["episode"][i] == demos["episode"][start]
     with pytest.raises(ValueError, match="No episode is longer"):
         probe.sample_clips(demos, stride=10, plan_frames=4, n=4, seed=0)  # 24-frame episodes, 40-step window
@@ -180,7 +181,7 @@ class ReadsTheGoal(ReadsTheRelation):
 
 def test_goal_image_gaps_measure_whether_the_goal_is_read(probe):
     clips = goal_clips(12, seed=0)
-    result = probe.probe_goal_image(ReadsTheGoal("compositional"), clips, seed=0, batch_size=5)  # rows index a batch
+    result = probe.probe_goal(ReadsTheGoal("compositional"), clips, seed=0, batch_size=5)  # rows index a batch
     gaps = result["gaps"]
     assert result["true_error"] == 0.5 and result["condition"] == "goal_image"
     for kind in ("goal_current", "goal_other", "language", "none"):  # each removes the clip's own goal
@@ -191,8 +192,47 @@ def test_goal_image_gaps_measure_whether_the_goal_is_read(probe):
     with pytest.raises(ValueError, match="at least two episodes"):
         probe.other_episode_rows(torch.tensor([4, 4]), seed=0)
     with pytest.raises(ValueError, match="goal_image component"):
-        probe.probe_goal_image(ReadsTheRelation("compositional"), clips, seed=0)
+        probe.probe_goal(ReadsTheRelation("compositional"), clips, seed=0)
 
+
+
+class ReadsTheSketch(ReadsTheGoal):
+    goal_modalities = ("goal_sketch",)
+
+
+def test_goal_sketch_gaps_use_the_sketches_not_the_goal_frames(probe):
+    """The sketch probe scores the clips' sketches (its own goal, the current frame's, another episode's)."""
+    clips = goal_clips(12, seed=0)
+    with pytest.raises(ValueError, match="add_goal_sketches"):
+        probe.probe_goal(ReadsTheSketch("compositional"), clips, seed=0, modality="goal_sketch")
+    clips = {**clips, "goal_sketch": clips["goal"], "current_sketch": torch.zeros_like(clips["goal"]),
+             "goal": torch.rand(12, 3, 8, 8)}  # the frames no longer match: a probe reading them would see no goal
+    result = probe.probe_goal(ReadsTheSketch("compositional"), clips, seed=0, batch_size=5, modality="goal_sketch")
+    assert result["true_error"] == 0.5 and result["condition"] == "goal_sketch"
+    for kind in ("goal_current", "goal_other", "language", "none"):
+        assert result["gaps"][kind]["gap"] == pytest.approx(0.5), kind
+    assert result["gaps"]["language_and_goal"]["gap"] == 0.0
+    with pytest.raises(ValueError, match="goal_sketch component"):  # a model trained without sketches
+        probe.probe_goal(ReadsTheGoal("compositional"), clips, seed=0, modality="goal_sketch")
+
+
+def test_goal_sketches_are_made_from_the_native_frames_of_goal_and_current_rows(probe, synthetic_dataset):
+    """add_goal_sketches hands the policy's goal pre-processing the stored-resolution frames in [0, 1] of each
+    clip's goal row and current row, as training does (Canny before the resize)."""
+    assert probe.native_resolution(synthetic_dataset) == 32
+    native = torch.rand(40, 3, 16, 16) * 2 - 1
+    clips = {"start": torch.tensor([3, 7]), "goal_row": torch.tensor([20, 39])}
+    seen = []
+
+    def to_inputs(images):
+        seen.append(images)
+        return {"goal_image": images, "goal_sketch": images[:, :1] * 10}
+
+    out = probe.add_goal_sketches(clips, native, to_inputs)
+    torch.testing.assert_close(seen[0], (native[[20, 39]] + 1) / 2)
+    torch.testing.assert_close(out["goal_sketch"], (native[[20, 39]][:, :1] + 1) / 2 * 10)
+    torch.testing.assert_close(out["current_sketch"], (native[[3, 7]][:, :1] + 1) / 2 * 10)
+    assert set(out) == {"start", "goal_row", "goal_sketch", "current_sketch"}
 
 
 def test_goal_token_stats_see_a_goal_that_does_not_vary(probe):
