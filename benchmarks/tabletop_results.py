@@ -308,12 +308,20 @@ def rate(successes: int, n: int) -> dict:
 
 
 def cmd_report(recipe: dict, out: Path, args) -> None:
-    """Gather eval and alignment JSON into benchmarks/results/tabletop_<recipe>.json, a Markdown table and plots."""
+    """Gather eval and alignment JSON into benchmarks/results/tabletop_<recipe>.json, a Markdown table and plots.
+
+    Raw outputs (outputs/results/<recipe>) do not outlive the machine that ran them, so the committed report is
+    the record: a seed whose eval folder or alignment file is absent here keeps its entry from the committed
+    report, and a seed present here replaces it."""
     name = Path(args.recipe).stem
+    results = REPO / "benchmarks" / "results"
+    committed_path = results / f"tabletop_{name}.json"
+    committed = json.loads(committed_path.read_text())["rows"] if committed_path.exists() else {}
     report = {"recipe": name, "recipe_file": f"benchmarks/recipes/{name}.json", "eval": recipe["eval"], "rows": {}}
     for row_name, row in recipe["rows"].items():
+        before = committed.get(row_name, {})
         entry = {"label": row["label"], "method": row["method"], "type": recipe["methods"][row["method"]]["type"],
-                 "seeds": {}, "pooled": {}, "alignment": {}}
+                 "seeds": dict(before.get("seeds", {})), "pooled": {}, "alignment": {}}
         for run_dir in sorted((out / "eval").glob(f"{row_name}_s*")):
             seed = run_dir.name.rsplit("_s", 1)[1]
             per_split = {}
@@ -324,32 +332,48 @@ def cmd_report(recipe: dict, out: Path, args) -> None:
                     per_split[split] = {**rate(summary["successes"], summary["episodes"]), "per_instruction": summary["per_instruction"],
                                         "max_rewards": summary["max_rewards"]}
             entry["seeds"][seed] = per_split
+        entry["seeds"] = dict(sorted(entry["seeds"].items()))
         for split in recipe["eval"]["sets"]:
             runs = [v[split] for v in entry["seeds"].values() if split in v]
             if runs:
                 entry["pooled"][split] = rate(sum(r["successes"] for r in runs), sum(r["n"] for r in runs))
                 entry["pooled"][split]["seeds"] = len(runs)
                 entry["pooled"][split]["progress"] = mean_ci([x for r in runs for x in r["max_rewards"]])
-        for align_file in sorted((out / "align").glob(f"{row_name}_s*.json")):
-            for split, rows in json.loads(align_file.read_text()).items():
-                bucket = entry["alignment"].setdefault(split, {"all": [0, 0], "static": {}, "per_relation": {}})
-                for r in rows:
-                    bucket["all"][0] += r["aligned"]
-                    bucket["all"][1] += 1
-                    if "static_plan_aligned" in r:  # deterministic per episode: count each one once, not once per seed
-                        bucket["static"][(r["instruction"], r["seed"])] = r["static_plan_aligned"]
-                    rel = bucket["per_relation"].setdefault(r["relation"], [0, 0])
-                    rel[0] += r["aligned"]
-                    rel[1] += 1
-        entry["alignment"] = {split: {"all": rate(*b["all"]), "static_plan": rate(sum(b["static"].values()), len(b["static"])), "per_relation": {k: rate(*v) for k, v in sorted(b["per_relation"].items())}}
-                              for split, b in entry["alignment"].items()}
+        plans = dict(before.get("alignment_plans", {}))  # seed -> split -> the per-episode verdicts
+        local = {f.stem.rsplit("_s", 1)[1]: json.loads(f.read_text()) for f in sorted((out / "align").glob(f"{row_name}_s*.json"))}
+        if before.get("alignment") and not plans and local:
+            raise SystemExit(f"report: row {row_name!r} has alignment results in {committed_path} without their per-seed "
+                             f"plans (written before the report kept them) and new ones here (seeds {sorted(local)}); "
+                             f"pooling them is impossible: rerun align for every seed of the row, or drop the new file")
+        plans.update(local)
+        entry["alignment_plans"] = dict(sorted(plans.items()))
+        entry["alignment"] = pool_alignment(plans) if plans else before.get("alignment", {})
         report["rows"][row_name] = entry
-    results = REPO / "benchmarks" / "results"
-    (results / f"tabletop_{name}.json").write_text(json.dumps(report, indent=2) + "\n")
+    committed_path.write_text(json.dumps(report, indent=2) + "\n")
     table = markdown_table(report, recipe["eval"]["sets"])
     (results / f"tabletop_{name}.md").write_text(table)
     print(table)
     plot(report, recipe["eval"]["sets"], REPO / "docs" / "results", name)
+
+
+def pool_alignment(plans: dict) -> dict:
+    """{seed: {split: [verdict, ...]}} -> per split: plans aligned over all seeds, the no-change reference
+    (counted once per episode: it does not depend on the training seed) and the rate per relation."""
+    buckets = {}
+    for per_split in plans.values():
+        for split, rows in per_split.items():
+            bucket = buckets.setdefault(split, {"all": [0, 0], "static": {}, "per_relation": {}})
+            for r in rows:
+                bucket["all"][0] += r["aligned"]
+                bucket["all"][1] += 1
+                if "static_plan_aligned" in r:
+                    bucket["static"][(r["instruction"], r["seed"])] = r["static_plan_aligned"]
+                rel = bucket["per_relation"].setdefault(r["relation"], [0, 0])
+                rel[0] += r["aligned"]
+                rel[1] += 1
+    return {split: {"all": rate(*b["all"]), "static_plan": rate(sum(b["static"].values()), len(b["static"])),
+                    "per_relation": {k: rate(*v) for k, v in sorted(b["per_relation"].items())}}
+            for split, b in buckets.items()}
 
 
 def mean_ci(xs: list[float]) -> dict | None:

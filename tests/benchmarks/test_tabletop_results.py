@@ -222,3 +222,48 @@ def test_run_stops_a_command_when_asked_and_reports_a_failing_one(results, tmp_p
     assert (tmp_path / "ok.log").read_text().strip() == "ok"
     with pytest.raises(SystemExit, match="failed \\(3\\)"):
         results.run([sys.executable, "-c", "import sys; print('bad input'); sys.exit(3)"], tmp_path, tmp_path / "bad.log")
+
+
+def test_report_keeps_committed_seeds_whose_outputs_are_gone(results, tmp_path, monkeypatch):
+    """Raw outputs do not outlive a machine: a seed evaluated elsewhere keeps its committed entry, a seed
+    evaluated here is added, and alignment pools the committed per-seed plans with the new ones."""
+    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
+    monkeypatch.setattr(results, "REPO", tmp_path)
+    (tmp_path / "benchmarks" / "results").mkdir(parents=True)
+
+    class Args:
+        recipe = "cpu"
+
+    verdict = {"instruction": "move red block near blue block", "seed": 0, "relation": "near", "static_plan_aligned": False}
+    first = tmp_path / "first"  # the machine that ran seed 0
+    for split in recipe["eval"]["sets"]:
+        d = first / "eval" / "c_image_bc_s0" / split
+        d.mkdir(parents=True)
+        (d / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": [True, True]})))
+    (first / "align").mkdir()
+    (first / "align" / "a_robodreamer_s0.json").write_text(json.dumps({"test_unseen": [{**verdict, "aligned": True}]}))
+    results.cmd_report(recipe, first, Args)
+
+    second = tmp_path / "second"  # a fresh machine: only seed 1's outputs
+    for split in recipe["eval"]["sets"]:
+        d = second / "eval" / "c_image_bc_s1" / split
+        d.mkdir(parents=True)
+        (d / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": [False, False]})))
+    (second / "align").mkdir()
+    (second / "align" / "a_robodreamer_s1.json").write_text(json.dumps({"test_unseen": [{**verdict, "aligned": False}]}))
+    results.cmd_report(recipe, second, Args)
+    report = json.loads((tmp_path / "benchmarks" / "results" / "tabletop_cpu.json").read_text())
+    bc = report["rows"]["c_image_bc"]
+    assert sorted(bc["seeds"]) == ["0", "1"]
+    assert (bc["pooled"]["test_unseen"]["successes"], bc["pooled"]["test_unseen"]["n"]) == (2, 4)
+    align = report["rows"]["a_robodreamer"]["alignment"]["test_unseen"]
+    assert (align["all"]["successes"], align["all"]["n"]) == (1, 2)
+    assert align["static_plan"]["n"] == 1  # the same episode under both seeds
+
+    # a committed alignment without its per-seed plans cannot be pooled with new plans: refused, file untouched
+    path = tmp_path / "benchmarks" / "results" / "tabletop_cpu.json"
+    report["rows"]["a_robodreamer"].pop("alignment_plans")
+    path.write_text(json.dumps(report))
+    with pytest.raises(SystemExit, match="a_robodreamer"):
+        results.cmd_report(recipe, second, Args)
+    assert json.loads(path.read_text()) == report
