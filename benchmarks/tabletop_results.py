@@ -151,8 +151,13 @@ def cmd_train(recipe: dict, out: Path, args) -> None:
 def cmd_eval(recipe: dict, out: Path, args) -> None:
     row, e = recipe["rows"][args.row], recipe["eval"]
     ckpt = checkpoint_dir(out, row["method"], args.seed, eval_step(recipe, row))
+    sets = e["sets"]
+    if getattr(args, "set", None):  # one set per process: a row's two sets evaluated side by side, one core each
+        if args.set not in sets:
+            raise SystemExit(f"eval --set {args.set!r}: not an evaluation set of this recipe; expected one of {sets}")
+        sets = [args.set]
     results = {}
-    for split in e["sets"]:
+    for split in sets:
         eval_dir = out / "eval" / f"{args.row}_s{args.seed}" / split
         if (eval_dir / "eval_info.json").exists():
             print(f"{eval_dir} done; keeping it")
@@ -261,6 +266,7 @@ def main() -> None:
     ap.add_argument("--stop-at", type=int, default=None,
                     help="train: stop once the checkpoint of this step is written (the schedule keeps its length)")
     ap.add_argument("--resume", action="store_true", help="train: continue a stopped run from its last checkpoint")
+    ap.add_argument("--set", default=None, help="eval: only this evaluation set (default: all of the recipe's)")
     ap.add_argument("--videos", action="store_true", help="eval: also write the imagined plans (pred_episode_N.mp4)")
     args = ap.parse_args()
     recipe = load_recipe(args.recipe)

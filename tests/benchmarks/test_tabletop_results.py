@@ -267,3 +267,25 @@ def test_report_keeps_committed_seeds_whose_outputs_are_gone(results, tmp_path, 
     with pytest.raises(SystemExit, match="a_robodreamer"):
         results.cmd_report(recipe, second, Args)
     assert json.loads(path.read_text()) == report
+
+
+def test_eval_set_runs_only_the_named_set_and_refuses_an_unknown_one(results, tmp_path, monkeypatch):
+    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
+    ran = []
+
+    def fake_run(cmd, out, log, stop_when=None):  # lerobot-eval's result, without running it
+        output_dir = Path(next(f.split("=", 1)[1] for f in cmd if f.startswith("--output_dir=")))
+        output_dir.mkdir(parents=True)
+        (output_dir / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": [True, False]})))
+        ran.append(output_dir.name)
+
+    monkeypatch.setattr(results, "run", fake_run)
+    args = SimpleNamespace(row="a_robodreamer", seed=0, videos=False, set="test_seen")
+    results.cmd_eval(recipe, tmp_path, args)
+    assert ran == ["test_seen"]
+    args.set = None  # all sets; the one already done is kept
+    results.cmd_eval(recipe, tmp_path, args)
+    assert ran == ["test_seen", *[s for s in recipe["eval"]["sets"] if s != "test_seen"]]
+    args.set = "test_unseen_typo"
+    with pytest.raises(SystemExit, match="test_unseen_typo.*expected one of"):
+        results.cmd_eval(recipe, tmp_path, args)
