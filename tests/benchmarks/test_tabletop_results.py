@@ -235,22 +235,19 @@ def test_report_keeps_committed_seeds_whose_outputs_are_gone(results, tmp_path, 
         recipe = "cpu"
 
     verdict = {"instruction": "move red block near blue block", "seed": 0, "relation": "near", "static_plan_aligned": False}
-    first = tmp_path / "first"  # the machine that ran seed 0
-    for split in recipe["eval"]["sets"]:
-        d = first / "eval" / "c_image_bc_s0" / split
-        d.mkdir(parents=True)
-        (d / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": [True, True]})))
-    (first / "align").mkdir()
-    (first / "align" / "a_robodreamer_s0.json").write_text(json.dumps({"test_unseen": [{**verdict, "aligned": True}]}))
-    results.cmd_report(recipe, first, Args)
 
-    second = tmp_path / "second"  # a fresh machine: only seed 1's outputs
-    for split in recipe["eval"]["sets"]:
-        d = second / "eval" / "c_image_bc_s1" / split
-        d.mkdir(parents=True)
-        (d / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": [False, False]})))
-    (second / "align").mkdir()
-    (second / "align" / "a_robodreamer_s1.json").write_text(json.dumps({"test_unseen": [{**verdict, "aligned": False}]}))
+    def machine_outputs(root: Path, seed: int, success: bool) -> Path:
+        """One machine's raw outputs: an Image-BC eval and a RoboDreamer alignment file of one seed."""
+        for split in recipe["eval"]["sets"]:
+            d = root / "eval" / f"c_image_bc_s{seed}" / split
+            d.mkdir(parents=True)
+            (d / "eval_info.json").write_text(json.dumps(eval_info({"move red block near blue block": [success, success]})))
+        (root / "align").mkdir()
+        (root / "align" / f"a_robodreamer_s{seed}.json").write_text(json.dumps({"test_unseen": [{**verdict, "aligned": success}]}))
+        return root
+
+    results.cmd_report(recipe, machine_outputs(tmp_path / "first", 0, True), Args)
+    second = machine_outputs(tmp_path / "second", 1, False)  # a fresh machine: only seed 1's outputs
     results.cmd_report(recipe, second, Args)
     report = json.loads((tmp_path / "benchmarks" / "results" / "tabletop_cpu.json").read_text())
     bc = report["rows"]["c_image_bc"]
