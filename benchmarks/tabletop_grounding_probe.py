@@ -253,7 +253,11 @@ def probe_goal(world_model, clips: dict, seed: int, batch_size: int = 32, guidan
     changed = {"goal_current": errors(current), "goal_other": errors(other),
                "language": errors(None, language=True, goal=False),
                "language_and_goal": errors(goal, language=True), "none": errors(None, goal=False)}
+    # How far each counterfactual moves the model's input: a gap near zero with a large input change is a
+    # model that ignores the goal, not a goal input (e.g. a resized sketch) that lost the destination.
+    input_change = {"goal_current": (goal - current).abs().mean().item(), "goal_other": (goal - other).abs().mean().item()}
     return {"guidance_scale": guidance_scale, "condition": modality, "true_error": reference,
+            "input_change_l1": input_change,
             "gaps": {kind: paired_gap(changed[kind] - true, reference) for kind in GOAL_COUNTERFACTUALS}}
 
 

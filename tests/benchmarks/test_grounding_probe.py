@@ -212,6 +212,9 @@ def test_goal_sketch_gaps_use_the_sketches_not_the_goal_frames(probe):
     for kind in ("goal_current", "goal_other", "language", "none"):
         assert result["gaps"][kind]["gap"] == pytest.approx(0.5), kind
     assert result["gaps"]["language_and_goal"]["gap"] == 0.0
+    # the input change is the sketches' (goal against the all-zero current sketch), not the frames'
+    assert result["input_change_l1"]["goal_current"] == pytest.approx(clips["goal_sketch"].abs().mean().item())
+    assert result["input_change_l1"]["goal_other"] > 0
     with pytest.raises(ValueError, match="goal_sketch component"):  # a model trained without sketches
         probe.probe_goal(ReadsTheGoal("compositional"), clips, seed=0, modality="goal_sketch")
 
