@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 # Headless MuJoCo on the CPU; no Hub traffic; glibc's allocator tuned so that training does not spend a
-# quarter of its time in page faults (measured, see ../shared/notes/method.md).
+# quarter of its time in page faults (measured on the reference code: its training step ran 1.5x faster).
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 export HF_HUB_OFFLINE ?= 1

@@ -17,12 +17,15 @@ TINY_IMAGE = (24, 32, 3)  # (H, W, C) of the synthetic episodes: small, so the t
 TASKS = ["pick coke can", "move apple near sponge", "open top drawer", "place rxbar into white bowl"]
 
 
-def shared_dir_candidates() -> list[Path]:
-    # In CI the repository is cloned to a temporary folder with a copy of shared/ beside it, or pointed to.
-    candidates = [Path(__file__).resolve().parents[2].parent / "shared"]
-    if os.environ.get("ROBODREAMER_SHARED"):
-        candidates.insert(0, Path(os.environ["ROBODREAMER_SHARED"]))
-    return candidates
+def sample_dir() -> Path:
+    """The TFDS-written RT-1 sample: tests/fixtures' copy, or `$ROBODREAMER_SHARED/fixtures/...` if that is set."""
+    override = os.environ.get("ROBODREAMER_SHARED")
+    sample = (Path(override) if override else Path(__file__).resolve().parents[1]) / SAMPLE_SUBPATH
+    if not (sample / "dataset_info.json").is_file():
+        hint = (f"ROBODREAMER_SHARED={override!r} must name a folder holding fixtures/rt1_tfds_sample" if override
+                else "the copy shipped in tests/fixtures is missing (see tests/fixtures/README.md)")
+        raise FileNotFoundError(f"RT-1 TFDS sample not found at {sample}: {hint}.")
+    return sample
 
 
 def tiny_episode(index: int, num_steps: int = 4) -> dict:

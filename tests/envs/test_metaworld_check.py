@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("metaworld")
+pytest.importorskip(
+    "metaworld", reason="Meta-World is optional: pip install -e '.[metaworld]' in its own venv (docs/metaworld.md)"
+)
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "metaworld"
 TASK = "reach-v3"  # the scripted reach policy succeeds in ~50 steps: a short episode
