@@ -6,7 +6,7 @@ with the dataset to and from the Hub, and so that a change of parser is visible 
 
 File layout::
 
-    {"parser_version": "rules-1", "tasks": {"move red block near blue block": ["move red block", "near blue block"], ...}}
+    {"parser_version": "rules-2", "tasks": {"move red block near blue block": ["move red block", "near blue block"], ...}}
 """
 
 from __future__ import annotations

@@ -20,6 +20,8 @@ RT1 = [
      ["pick orange", "from bottom drawer", "place", "on counter"]),
     ("pick rxbar chocolate from middle drawer and place on counter",
      ["pick rxbar chocolate", "from middle drawer", "place", "on counter"]),
+    ("pick rxbar chocolate from bottom drawer and place on counter",
+     ["pick rxbar chocolate", "from bottom drawer", "place", "on counter"]),
 ]
 LIBERO = [
     ("put the black bowl on the plate", ["put the black bowl", "on the plate"]),
@@ -39,6 +41,9 @@ CALVIN = [
     ("turn on the lightbulb", ["turn on the lightbulb"]),
     ("stack the blocks on top of each other", ["stack the blocks", "on top of each other"]),
     ("rotate the blue block to the right", ["rotate the blue block", "to the right"]),
+    ("lift the red block from the slider", ["lift the red block", "from the slider"]),
+    ("take the blue block and rotate it to the right", ["take the blue block", "rotate it", "to the right"]),
+    ("go towards the red block and push it to the left", ["go", "towards the red block", "push it", "to the left"]),
 ]
 BRIDGE = [
     ("put the spoon in the pot", ["put the spoon", "in the pot"]),
@@ -47,6 +52,9 @@ BRIDGE = [
     # No relative-clause rule: "which is" stays with the object, the PP is still separated.
     ("flip pot upright which is in sink", ["flip pot upright which is", "in sink"]),
     ("take the silver pot off the stove", ["take the silver pot", "off the stove"]),
+    # A source and a destination are one component each.
+    ("put small spoon from basket to tray", ["put small spoon", "from basket", "to tray"]),
+    ("take the lid off the pot and put it on the counter", ["take the lid", "off the pot", "put it", "on the counter"]),
 ]
 LANGUAGE_TABLE = [
     ("push the red star to the left of the blue cube", ["push the red star", "to the left of the blue cube"]),
@@ -55,6 +63,22 @@ LANGUAGE_TABLE = [
      ["slide the blue moon", "in front of the red pentagon"]),
     ("put the yellow heart to the right side of the board",
      ["put the yellow heart", "to the right side of the board"]),
+    ("slide the blue cube towards the top left corner", ["slide the blue cube", "towards the top left corner"]),
+    ("move the red star closer to the green circle", ["move the red star", "closer to the green circle"]),
+    ("nudge the blue moon a bit to the right", ["nudge the blue moon a bit", "to the right"]),
+]
+# DROID-style free-form speech: politeness and request framing are not components.
+DROID = [
+    ("could you please put the marker in the cup", ["put the marker", "in the cup"]),
+    ("Would you kindly put the lid on the pot?", ["put the lid", "on the pot"]),
+    ("I want you to take the towel off the rack", ["take the towel", "off the rack"]),
+    ("I'd like you to move the mug next to the laptop.", ["move the mug", "next to the laptop"]),
+    ("Go ahead and open the drawer, please.", ["open the drawer"]),
+    ("Now pick up the banana and put it in the bowl for me.", ["pick up the banana", "put it", "in the bowl"]),
+    ("Please grab the sponge.", ["grab the sponge"]),
+    ("Can you place the cup on the tray?", ["place the cup", "on the tray"]),
+    ("move the towel from behind the bowl to in front of the plate",
+     ["move the towel", "from behind the bowl", "to in front of the plate"]),
 ]
 TABLETOP = [
     ("pick red block", ["pick red block"]),
@@ -88,8 +112,19 @@ RULES = [
     ("zorp the blicket near the wug", ["zorp the blicket", "near the wug"]),
     # A clause that opens with a preposition has no verb phrase.
     ("next to the bowl", ["next to the bowl"]),
+    # "from" / "to" before a prepositional phrase: one compound preposition; other prepositions stay particles.
+    ("move the cup from next to the bowl to on top of the box",
+     ["move the cup", "from next to the bowl", "to on top of the box"]),
+    ("move the block away from under the shelf", ["move the block", "away from under the shelf"]),
+    ("take the cat out from under the table", ["take the cat out", "from under the table"]),
+    ("move the apple from the left to the right", ["move the apple", "from the left", "to the right"]),
+    # Politeness is removed at clause edges and before a phrase, in every clause.
+    ("pick the cup and please place it on the plate", ["pick the cup", "place it", "on the plate"]),
+    ("will you stack the cups, then put them in the sink please", ["stack the cups", "put them", "in the sink"]),
+    ("put the cup for me on the tray", ["put the cup", "on the tray"]),
+    ("pick the cup and please.", ["pick the cup"]),
 ]
-ALL_CASES = RT1 + LIBERO + CALVIN + BRIDGE + LANGUAGE_TABLE + TABLETOP + RULES
+ALL_CASES = RT1 + LIBERO + CALVIN + BRIDGE + LANGUAGE_TABLE + DROID + TABLETOP + RULES
 
 
 @pytest.mark.parametrize(("text", "expected"), ALL_CASES, ids=[text for text, _ in ALL_CASES])
@@ -115,6 +150,33 @@ def test_components_are_normalised(text):
 )
 def test_normalisation(messy, clean):
     assert parse_instruction(messy) == parse_instruction(clean)
+
+
+@pytest.mark.parametrize(
+    "polite",
+    [
+        "Please put the cup on the tray.",
+        "Can you put the cup on the tray?",
+        "Could you please put the cup on the tray?",
+        "Would you kindly put the cup on the tray?",
+        "Will you put the cup on the tray for me?",
+        "I want you to put the cup on the tray.",
+        "I\u2019d like you to put the cup on the tray.",
+        "I would like you to put the cup on the tray, please.",
+        "I need you to put the cup on the tray. Thanks!",
+        "Go ahead and put the cup on the tray.",
+        "Now, put the cup on the tray, thank you.",
+        "put the cup on the tray please",
+    ],
+)
+def test_politeness_is_stripped(polite):
+    assert parse_instruction(polite) == ["put the cup", "on the tray"]
+
+
+@pytest.mark.parametrize("text", ["please", "Thank you!", "Can you, please?"])
+def test_politeness_alone_raises_value_error(text):
+    with pytest.raises(ValueError, match="holds no instruction besides politeness"):
+        parse_instruction(text)
 
 
 def test_sentence_punctuation_splits_clauses():
