@@ -1,8 +1,11 @@
 """`robodreamer-make-demos`: a loadable LeRobotDataset v3, deterministic, resumable without duplicates."""
 
 import json
+from collections import Counter
+from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
@@ -29,6 +32,10 @@ def columns(root):
     tasks = ds.meta.tasks.index.tolist()
     return ds, {k: np.asarray(hf[k]) for k in (ACTION, OBS_STATE, "episode_index", "frame_index")}, \
         [tasks[i] for i in np.asarray(hf["task_index"])]
+
+
+def file_bytes(root):
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(Path(root).rglob("*")) if p.is_file()}
 
 
 def test_images_dataset(tmp_path):
@@ -81,6 +88,9 @@ def test_interrupted_run_resumes_to_the_clean_result(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         run(tmp_path / "resumed", *common)
     monkeypatch.setattr(make_demos, "generate_episode", real)
+    partial = tmp_path / "resumed" / make_demos.WORK_DIR / "shard-000001"
+    assert partial.is_dir() and not partial.with_suffix(".done").exists()
+    (partial / "data.parquet").write_bytes(b"PAR1 truncated by a hard kill")  # what a SIGKILL can leave
     with pytest.raises(SystemExit):  # refused without --resume
         run(tmp_path / "resumed", *common)
     run(tmp_path / "resumed", *common, "--resume")
@@ -93,7 +103,104 @@ def test_interrupted_run_resumes_to_the_clean_result(tmp_path, monkeypatch):
     clean_ds = LeRobotDataset(REPO, root=tmp_path / "clean")
     np.testing.assert_array_equal(np.asarray(ds[ds.num_frames - 1][OBS_IMAGE]),
                                   np.asarray(clean_ds[ds.num_frames - 1][OBS_IMAGE]))
+    assert file_bytes(tmp_path / "resumed") == file_bytes(tmp_path / "clean")  # the same files, byte for byte
     run(tmp_path / "resumed", *common, "--resume")  # complete: a no-op
+
+
+@pytest.mark.parametrize("video", [False, True], ids=["image", "video"])
+def test_output_matches_lerobot_dataset_writer(tmp_path, video):
+    """The shard writer + merge write what LeRobotDataset.create / add_frame / save_episode write."""
+    storage = ["--video" if video else "--no-video"]
+    run(tmp_path / "demos", "--episodes", "3", "--image-size", "32", "--shard-size", "2", *storage)
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    env = RoboDreamerTabletopEnv(task="train", image_size=32)
+    ref = LeRobotDataset.create(repo_id=REPO, fps=10, features=make_demos.dataset_features(32, video),
+                                root=tmp_path / "ref", robot_type=make_demos.ROBOT_TYPE, use_videos=video)
+    for i, task in enumerate(planned_tasks(3)):
+        for frame in make_demos.generate_episode(env, task, i, 0)[0]:
+            ref.add_frame({**frame, "task": task})
+        ref.save_episode()
+    ref.finalize()
+    env.close()
+    new, old = tmp_path / "demos", tmp_path / "ref"
+    for rel in ("meta/info.json", "meta/stats.json"):
+        assert json.loads((new / rel).read_text()) == json.loads((old / rel).read_text()), rel
+    for rel in ("data/chunk-000/file-000.parquet", "meta/episodes/chunk-000/file-000.parquet", "meta/tasks.parquet"):
+        a, b = pq.read_table(new / rel), pq.read_table(old / rel)
+        assert a.schema.equals(b.schema) and a.equals(b), rel  # images: the same PNG bytes
+    hf_info = [json.loads(pq.read_schema(r / "data/chunk-000/file-000.parquet").metadata[b"huggingface"])["info"]
+               for r in (new, old)]  # fmt: skip
+    assert hf_info[0] == hf_info[1]  # LeRobot's also holds a random `fingerprint`
+    assert pq.ParquetFile(new / "data/chunk-000/file-000.parquet").num_row_groups == 3  # one per episode
+    if video:
+        a, b = (LeRobotDataset(REPO, root=r, video_backend="pyav") for r in (new, old))
+        for i in (0, 40, a.num_frames - 1):
+            np.testing.assert_array_equal(np.asarray(a[i][OBS_IMAGE]), np.asarray(b[i][OBS_IMAGE]))
+
+
+def test_each_shard_is_read_once_and_no_output_is_read_back(tmp_path, monkeypatch):
+    """The writing is linear: the merge reads every shard file once and never rereads what it wrote
+    (lerobot's aggregate_datasets reread the growing data file for every shard)."""
+    out, reads = tmp_path / "demos", []
+    real_file, real_read_table = pq.ParquetFile, pq.read_table
+
+    def name(source):  # a path, or a file object opened by pandas / datasets / fsspec
+        path_like = isinstance(source, str | Path)
+        return str(source if path_like else getattr(source, "path", getattr(source, "name", source)))
+
+    class RecordingParquetFile(real_file):
+        def __init__(self, source, *args, **kwargs):
+            reads.append(name(source))
+            super().__init__(source, *args, **kwargs)
+
+    def recording_read_table(source, *args, **kwargs):
+        reads.append(name(source))
+        return real_read_table(source, *args, **kwargs)
+
+    monkeypatch.setattr(pq, "ParquetFile", RecordingParquetFile)
+    monkeypatch.setattr(pq, "read_table", recording_read_table)
+    run(out, "--episodes", "6", "--no-video", "--image-size", "32", "--shard-size", "2")
+    monkeypatch.undo()
+    reads = [Path(r).resolve().relative_to(out.resolve()) for r in reads if str(out) in r]
+    shard_files = [r for r in reads if r.parts[1].startswith("shard-")]  # .robodreamer_demos/shard-NNNNNN/...
+    assert {r.parts[1] for r in shard_files} == {f"shard-{k:06d}" for k in range(3)}  # all three were read
+    assert max(Counter(shard_files).values()) == 1, Counter(shard_files)  # ... once each
+    assert [r for r in reads if r not in shard_files] == []  # and nothing written was read back
+    assert LeRobotDataset(REPO, root=out).num_episodes == 6
+
+
+@pytest.mark.parametrize("video", [False, True], ids=["image", "video"])
+def test_merge_starts_new_files_at_the_size_limits(tmp_path, video):
+    """Past `data_files_size_in_mb` / `video_files_size_in_mb` the merge opens the next file; the frames
+    read back are the same as from one file."""
+    from lerobot_robodreamer.envs import demo_writer
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    env = RoboDreamerTabletopEnv(task="train", image_size=32)
+    features, tasks = make_demos.dataset_features(32, video), planned_tasks(3)
+    table = list(dict.fromkeys(tasks))  # the task table: first appearances
+    shards, first = [tmp_path / "s0", tmp_path / "s1"], 0
+    for shard, episodes in zip(shards, ([0, 1], [2]), strict=True):
+        writer = demo_writer.ShardWriter(shard, features, 10, table, episodes[0], first)
+        for i in episodes:
+            writer.add_episode(make_demos.generate_episode(env, tasks[i], i, 0)[0], tasks[i])
+        writer.close()
+        first += writer.num_frames
+    env.close()
+    common = {"repo_id": REPO, "fps": 10, "features": features, "robot_type": make_demos.ROBOT_TYPE, "tasks": table}
+    demo_writer.merge_shards(shards, tmp_path / "one", **common)
+    demo_writer.merge_shards(shards, tmp_path / "many", **common, data_files_size_in_mb=0.01,
+                             video_files_size_in_mb=0.001)  # fmt: skip
+    kind = "videos" if video else "data"
+    assert len(list((tmp_path / "one" / kind).rglob("file-*"))) == 1
+    assert len(list((tmp_path / "many" / kind).rglob("file-*"))) == 3  # one per episode
+    one, many = (LeRobotDataset(REPO, root=tmp_path / r, video_backend="pyav") for r in ("one", "many"))
+    assert many.num_frames == one.num_frames == first and many.num_episodes == 3
+    for i in (0, 36, first - 1):
+        a, b = one[i], many[i]
+        assert a["episode_index"] == b["episode_index"] and a["index"] == b["index"] and a["task"] == b["task"]
+        np.testing.assert_array_equal(np.asarray(a[OBS_IMAGE]), np.asarray(b[OBS_IMAGE]))
 
 
 def test_refusals(tmp_path, capsys):
