@@ -6,6 +6,13 @@ into a paddle and push X along the layout's axis-aligned legs (`layout.plan_push
 behind X for each leg and following X's measured position.
 Each step it returns the env action (4,) for a proportional move towards the phase's waypoint,
 saturated at the env's ``max_displacement``.
+
+The phase is read from the simulator state at every step (`_sync_carry`, `_sync_push`), not carried over
+from the expert's own past actions: whoever moved the gripper last (the expert, a learned policy, random
+actions), the expert continues from where things are. That makes the oracle plans of `oracle.py` the
+continuation a perfect world model would show from any reachable state, and it makes recovery
+demonstrations possible (perturb, then let the expert finish). Only a failed grasp is remembered (the
+gripper rises to the travel height before it descends again) and a push's finished legs.
 """
 
 from __future__ import annotations
@@ -28,6 +35,12 @@ PUSH_LOST = 0.035  # lateral TCP offset from the push line at which the expert r
 RETREAT_Z = 0.21  # after the task: up to here (above a two-block stack), then back towards home
 RELEASE_GAP = 0.006  # height of the carried block's bottom above the destination surface at release
 REACH_TOL = 0.003  # waypoint reached (m)
+ALIGN_TOL = 0.006  # xy offset from above X (or behind it, for a push) at which the descent starts (m)
+DESCEND_KEEP = 0.015  # below the travel height, a descent goes on (correcting xy) within this xy offset
+GRASP_Z_TOL = 0.006  # TCP height above X's centre at which the fingers close
+PLACE_TOL = 0.01  # xy offset of the carried block's destination at which it is lowered
+PLACED_TOL = 0.02  # a released block this close to its destination (xy) is placed: retreat
+PUSH_ZONE_SLACK = 0.02  # a low TCP behind X on the push line, up to this much further back, is pushing
 GRASP_TIMEOUT = 5  # steps of closing without a grasp before re-approaching
 MAX_RETRIES = 3
 RETREAT_STEPS = 6  # demonstrations and goal images: steps of backing off after the first success
@@ -42,6 +55,7 @@ class ScriptedExpert:
     wait: int = 0
     retries: int = 0
     done: bool = False
+    rising: bool = False  # a grasp failed: rise to the travel height before descending again
 
     def __post_init__(self):
         self.env = getattr(self.env, "unwrapped", self.env)
@@ -82,23 +96,77 @@ class ScriptedExpert:
 
     # --- policy ------------------------------------------------------------------------------------
     def act(self) -> np.ndarray:
-        return self._act_push() if self.push else self._act_carry()
+        if self.push:
+            self._sync_push()
+            return self._act_push()
+        self._sync_carry()
+        return self._act_carry()
+
+    def _sync_carry(self) -> None:
+        """Set the carry phase from the state: held or not, where the TCP is relative to X and the target."""
+        env, x, tcp = self.env, self._x(), self.env.tcp
+        if env.grasped == env.instruction.obj:
+            self.rising = False
+            if self.carry_to is None:
+                self.phase = "lift"
+                return
+            if self.phase == "release":  # opening: held until the step that opens the fingers
+                return
+            dest = self.carry_to + (tcp - x)[:2]  # the block may hang off-centre in the fingers
+            if float(np.max(np.abs(tcp[:2] - dest))) <= PLACE_TOL:
+                self.phase = "lower"
+            else:
+                self.phase = "travel" if tcp[2] >= LIFT_DONE_Z else "lift"
+            return
+        if self.carry_to is not None and float(np.max(np.abs(x[:2] - self.carry_to))) <= PLACED_TOL \
+                and x[2] <= self._surface_z() + BLOCK_HALF + 0.01:
+            if self.phase != "release":
+                self.phase, self.done = "retreat", True
+            return
+        if self.phase == "retreat" and self.done:  # gave up after MAX_RETRIES
+            return
+        if self.rising:  # after a failed grasp: up to the travel height before trying again
+            if tcp[2] >= HOVER_Z - REACH_TOL:
+                self.rising = False
+            else:
+                self.phase = "approach"
+                return
+        offset = float(np.max(np.abs(tcp[:2] - x[:2])))
+        at_grasp_height = tcp[2] - x[2] <= GRASP_Z_TOL
+        if self.phase == "close" and offset <= DESCEND_KEEP and at_grasp_height:
+            return  # closing: the phase counts its own wait
+        if offset <= ALIGN_TOL and at_grasp_height:
+            self.phase, self.wait = "close", 0
+        elif offset <= ALIGN_TOL or (offset <= DESCEND_KEEP and tcp[2] < HOVER_Z - 0.01):
+            self.phase = "descend"
+        else:
+            self.phase = "approach"
+
+    def _sync_push(self) -> None:
+        """Set the push leg (finished legs stay finished) and phase from where the TCP is relative to X."""
+        x = self._x()
+        while self.leg < len(self.legs) and float(np.dot(self.legs[self.leg] - x[:2], self.axes[self.leg])) <= PUSH_DONE_TOL:
+            self.leg += 1
+        if self.leg >= len(self.legs):
+            return
+        u, tcp = self.axes[self.leg], self.env.tcp
+        rel = tcp[:2] - x[:2]
+        along, lateral = float(np.dot(rel, u)), abs(float(rel[0] * u[1] - rel[1] * u[0]))
+        if tcp[2] <= PUSH_Z + 0.01 and lateral <= PUSH_LOST / 2 and -PUSHER_BACKOFF - PUSH_ZONE_SLACK <= along < 0:
+            self.phase = "push"
+        elif (off_behind := float(np.max(np.abs(rel + PUSHER_BACKOFF * u)))) <= ALIGN_TOL or (
+                off_behind <= DESCEND_KEEP and tcp[2] < HOVER_Z - 0.01):
+            self.phase = "descend"
+        else:
+            self.phase = "approach"
 
     def _act_carry(self) -> np.ndarray:
         env, x = self.env, self._x()
         ins = env.instruction
         if self.phase == "approach":
-            wp = np.r_[x[:2], HOVER_Z]
-            if self._reached(wp):
-                self.phase = "descend"
-                return self.act()  # start the next phase in this step instead of a zero move
-            return self._over(wp, close=False)
+            return self._over(np.r_[x[:2], HOVER_Z], close=False)
         if self.phase == "descend":
-            wp = np.r_[x[:2], x[2]]
-            if self._reached(wp):
-                self.phase, self.wait = "close", 0
-                return self.act()
-            return self._move(wp, close=False)
+            return self._move(np.r_[x[:2], x[2]], close=False)
         if self.phase == "close":
             self.wait += 1
             if env.grasped == ins.obj:
@@ -116,13 +184,13 @@ class ScriptedExpert:
             wp = np.r_[self.carry_to + offset[:2], CARRY_Z]
             if self._reached(wp):
                 self.phase = "lower"
-                return self.act()
+                return self._act_carry()  # the next phase in this step, not a zero move
             return self._move(wp, close=True)
         if self.phase == "lower":
             wp = np.r_[self.carry_to + offset[:2], self._surface_z() + BLOCK_HALF + RELEASE_GAP + offset[2]]
             if self._reached(wp):
                 self.phase, self.wait = "release", 0
-                return self.act()
+                return self._act_carry()  # the next phase in this step, not a zero move
             return self._move(wp, close=True)
         if self.phase == "release":
             self.wait += 1
@@ -151,6 +219,7 @@ class ScriptedExpert:
         self.retries += 1
         self.phase = "approach" if self.retries <= MAX_RETRIES else "retreat"
         self.done = self.retries > MAX_RETRIES
+        self.rising = True
 
     def _act_push(self) -> np.ndarray:
         env, x = self.env, self._x()
@@ -162,11 +231,7 @@ class ScriptedExpert:
         remaining = float(np.dot(end - x[:2], u))
         if self.phase in ("approach", "descend"):
             behind = x[:2] - PUSHER_BACKOFF * u
-            wp = np.r_[behind, HOVER_Z if self.phase == "approach" else PUSH_Z]
-            if self._reached(wp):
-                self.phase = "descend" if self.phase == "approach" else "push"
-                return self.act()
-            return self._over(wp, close=True)
+            return self._over(np.r_[behind, HOVER_Z if self.phase == "approach" else PUSH_Z], close=True)
         # push: keep the paddle centred behind X on the leg's axis, advance X by at most PUSH_STEP
         rel = env.tcp[:2] - x[:2]
         lateral = abs(float(rel[0] * u[1] - rel[1] * u[0]))
@@ -189,18 +254,37 @@ class ExpertEpisode:
     success: bool
 
 
-def record_expert(env, first_obs: dict, retreat_steps: int = 0) -> ExpertEpisode:
+def record_expert(env, first_obs: dict, retreat_steps: int = 0, random_action_prob: float = 0.0, perturb_steps: int = 0,
+                  rng: np.random.Generator | None = None) -> ExpertEpisode:
     """Run the expert from a just-reset env (whose reset returned `first_obs`) to the end of the episode.
 
     With `retreat_steps`, it keeps acting for up to that many steps after the first success (the
     gripper backs off the result, so the last frame shows it unoccluded) as long as the success holds;
     a step that undoes it is dropped and ends the episode.
+
+    Recovery demonstrations (for the inverse dynamics, which must act from states off the expert's path):
+    `perturb_steps` > 0 starts with a uniform random number in [0, perturb_steps] of random actions, and
+    `random_action_prob` replaces the expert's motion (not its gripper command, so a held block is not
+    dropped) by a uniform random one at that rate per step. The recorded actions are the executed ones, so
+    frames and actions stay consistent; the expert reads its phase from the state and recovers. (Gaussian
+    noise on every step was tried and fails: the expert's waypoints need millimetres, 28/30 episodes failed.)
     """
     base = getattr(env, "unwrapped", env)
+    if (random_action_prob or perturb_steps) and rng is None:
+        raise ValueError("record_expert: random_action_prob / perturb_steps need an rng (np.random.Generator).")
+    if not 0 <= random_action_prob <= 1 or perturb_steps < 0:
+        raise ValueError(f"record_expert: random_action_prob ({random_action_prob}) must be in [0, 1] and "
+                         f"perturb_steps ({perturb_steps}) >= 0.")
     expert = ScriptedExpert(base)
+    n_random = int(rng.integers(0, perturb_steps + 1)) if perturb_steps else 0
     observations, actions, first_success = [first_obs], [], None
     for t in range(base._max_episode_steps):
-        action = expert.act()
+        if t < n_random:
+            action = rng.uniform(-1.0, 1.0, 4).astype(np.float32)
+        else:
+            action = expert.act()
+            if random_action_prob and rng.random() < random_action_prob:
+                action = np.r_[rng.uniform(-1.0, 1.0, 3), action[3]].astype(np.float32)
         obs, _, terminated, truncated, info = env.step(action)
         if first_success is not None and not info["is_success"]:
             break

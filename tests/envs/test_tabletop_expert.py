@@ -1,5 +1,7 @@
 """The scripted expert solves a sample of every template, quickly."""
 
+import numpy as np
+import pytest
 from tabletop_helpers import EPISODES_PER_TEMPLATE, by_template
 
 MAX_EXPERT_STEPS = 50  # the benchmark promises short tasks
@@ -18,3 +20,69 @@ def test_expert_solves_each_template(expert_rollouts):
 def test_expert_is_short(expert_rollouts):
     longest = max(expert_rollouts, key=lambda r: r["steps"])
     assert longest["steps"] <= MAX_EXPERT_STEPS, (longest["instruction"].text, longest["steps"])
+
+
+def _perturbed_episode(env, seed: int, random_steps: int, rng) -> bool:
+    """Random actions for `random_steps`, then a fresh expert for the rest of the episode: success?"""
+    from lerobot_robodreamer.envs.expert import ScriptedExpert
+
+    env.reset(seed=seed)
+    for _ in range(random_steps):
+        env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+    expert = ScriptedExpert(env)
+    for _ in range(env._max_episode_steps - random_steps):
+        if env.step(expert.act())[4]["is_success"]:
+            return True
+    return False
+
+
+def test_expert_recovers_from_random_actions():
+    """The expert reads its phase from the state, so random actions first (a perturbed start, or a learned
+    policy that drifted) do not stop it: the oracle plans are the continuation from wherever things are."""
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    env = RoboDreamerTabletopEnv(task="train", image_size=32)
+    rng = np.random.default_rng(0)
+    wins = [_perturbed_episode(env, 30_000 + i, 4 + i % 12, rng) for i in range(24)]
+    env.close()
+    assert sum(wins) >= 23, f"{sum(wins)}/24 perturbed episodes solved"
+
+
+def test_a_fresh_expert_continues_a_carry_midway():
+    """Handed a state where the block is already held and lifted, a new expert travels on: it does not go
+    back to approaching the block (the old expert's phase came from its own past actions)."""
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.expert import ScriptedExpert
+
+    env = RoboDreamerTabletopEnv(task="move red block near blue block", image_size=32)
+    env.reset(seed=5)
+    expert = ScriptedExpert(env)
+    for _ in range(60):
+        env.step(expert.act())
+        if expert.phase == "travel":
+            break
+    assert expert.phase == "travel" and env.grasped == "red"
+    fresh = ScriptedExpert(env)
+    fresh.act()
+    assert fresh.phase == "travel"
+    while not env.step(fresh.act())[4]["is_success"]:
+        assert env._steps < env._max_episode_steps
+    assert fresh.phase in ("release", "retreat")
+
+
+def test_recovery_demonstrations_record_the_executed_actions():
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.expert import record_expert
+
+    env = RoboDreamerTabletopEnv(task="pick red block", image_size=32)
+    obs, _ = env.reset(seed=3)
+    snap = env.snapshot()
+    episode = record_expert(env, obs, random_action_prob=0.3, perturb_steps=5, rng=np.random.default_rng(1))
+    env.restore(snap)
+    for action, after in zip(episode.actions, episode.observations[1:]):  # replaying the actions gives the frames
+        np.testing.assert_array_equal(env.step(action)[0]["agent_pos"], after["agent_pos"])
+    with pytest.raises(ValueError, match="need an rng"):
+        record_expert(env, obs, perturb_steps=3)
+    with pytest.raises(ValueError, match="random_action_prob"):
+        record_expert(env, obs, random_action_prob=1.5, rng=np.random.default_rng(0))
+    env.close()
