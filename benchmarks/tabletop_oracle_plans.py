@@ -49,7 +49,28 @@ def oracle_video(frames: np.ndarray, size: int) -> torch.Tensor:
     return prepare_frames(video, size).transpose(0, 1)[None]
 
 
-def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int) -> dict:
+def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator) -> torch.Tensor:
+    """An oracle plan (1, 3, T, S, S) in [-1, 1] made imperfect: ``noise:SIGMA`` adds Gaussian pixel noise of
+    that standard deviation (on the [-1, 1] scale), ``blur:SIGMA`` a Gaussian blur of that width in pixels."""
+    import torchvision.transforms.functional as TF
+
+    kind, _, value = spec.partition(":")
+    try:
+        amount = float(value)
+    except ValueError:
+        amount = -1.0
+    if kind not in ("noise", "blur") or amount < 0:
+        raise ValueError(f"--degrade {spec!r}: expected noise:SIGMA or blur:SIGMA with SIGMA >= 0, e.g. noise:0.1 or blur:1.0")
+    if amount == 0:
+        return video
+    if kind == "noise":
+        return (video + amount * torch.randn(video.shape, generator=generator)).clamp(-1, 1)
+    frames = video[0].transpose(0, 1)  # (T, 3, S, S)
+    size = 2 * int(3 * amount + 0.5) + 1  # the kernel covers +-3 sigma
+    return TF.gaussian_blur(frames, [size, size], [amount, amount]).transpose(0, 1)[None]
+
+
+def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int, degrade: str | None = None) -> dict:
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
 
@@ -61,13 +82,18 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
         oracle.reset()
         policy.reset()
         generator = torch.Generator().manual_seed(seed)
-        best, success, steps = 0.0, False, 0
+        best, success, steps, plan_mse = 0.0, False, 0, []
+        degrade_generator = torch.Generator().manual_seed(seed + 1)
         for steps in range(1, env._max_episode_steps + 1):
             if plans == "expert":
                 action = oracle.expert.act()
             else:
                 if plans == "oracle" and not policy._action_queue:  # a re-plan: hand the IDM the expert's future
                     video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
+                    if degrade:
+                        imperfect = degrade_plan(video, degrade, degrade_generator)
+                        plan_mse.append(float((imperfect - video).pow(2).mean()))
+                        video = imperfect
                     policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
                 frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
                 batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
@@ -80,11 +106,25 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
                 success = True
             if terminated or truncated:
                 break
-        return {"instruction": text, "seed": seed, "success": success, "best_progress": best, "steps": steps}
+        out = {"instruction": text, "seed": seed, "success": success, "best_progress": best, "steps": steps}
+        if degrade:
+            out["plan_mse"] = float(np.mean(plan_mse))  # degraded vs exact oracle plan, [-1, 1] pixels
+        return out
     finally:
         env.close()
         if "sample" in vars(policy.planner.world_model):
             del policy.planner.world_model.sample  # back to the real method
+
+
+def parse_instructions(text: str) -> list[str]:
+    """'--instructions' (instructions or split names, comma-separated) -> the tabletop instructions.
+
+    An unknown instruction is a ValueError naming it and the expected forms (`resolve_task`)."""
+    from lerobot_robodreamer.envs.split import resolve_task
+
+    if not text.strip(" ,"):
+        raise ValueError(f"--instructions {text!r} lists no instruction; expected e.g. 'pick red block,push blue block near green block'.")
+    return [ins.text for ins in resolve_task(text.strip(" ,"))]
 
 
 def plan_error(policy, pre, text: str, seed: int, image_size: int) -> dict:
@@ -126,6 +166,12 @@ def main() -> None:
                     help="closed-loop runs; none (--plans with no value) for --plan-error alone")
     ap.add_argument("--recipe", default="cpu", help="its eval section gives the instructions, episodes and seed")
     ap.add_argument("--episodes-per-instruction", type=int, default=None, help="override the recipe's")
+    ap.add_argument("--instructions", default=None,
+                    help="comma-separated instructions that replace the recipe's (one set, named 'custom')")
+    ap.add_argument("--seed", type=int, default=None, help="reset seed of each instruction's first episode (default: the recipe's eval seed)")
+    ap.add_argument("--degrade", nargs="*", default=[], metavar="SPEC",
+                    help="also run oracle plans made imperfect, one closed loop per SPEC: noise:SIGMA or blur:SIGMA "
+                         "(reported as plans.oracle_<SPEC>, with the plan's MSE against the exact oracle plan)")
     ap.add_argument("--plan-error", action="store_true", help="also score each episode's first plan against the oracle plan")
     ap.add_argument("--guidance-scale", type=float, default=None, help="override the checkpoint's (a sampler sweep)")
     ap.add_argument("--inference-steps", type=int, default=None, help="DDIM steps; override the checkpoint's")
@@ -141,6 +187,10 @@ def main() -> None:
     recipe = tr.load_recipe(args.recipe)
     e = recipe["eval"]
     n = args.episodes_per_instruction or e["episodes_per_instruction"]
+    seed = e["seed"] if args.seed is None else args.seed
+    sets = {split: tr.eval_instructions(recipe, split) for split in e["sets"]}
+    if args.instructions is not None:
+        sets = {"custom": parse_instructions(args.instructions)}
     torch.manual_seed(0)
     policy = RoboDreamerPolicy.from_pretrained(args.checkpoint).eval()
     policy.config.plan_with = ("language",)
@@ -151,27 +201,31 @@ def main() -> None:
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
     image_size = policy.config.image_features[policy.config.camera_key].shape[-1]
     report = {"checkpoint": str(args.checkpoint.resolve().relative_to(REPO)) if args.checkpoint.resolve().is_relative_to(REPO) else str(args.checkpoint),
-              "recipe": args.recipe, "episodes_per_instruction": n, "seed": e["seed"],
+              "recipe": args.recipe, "episodes_per_instruction": n, "seed": seed, "instructions": sets,
               "command": " ".join(["python", *sys.argv]), "guidance_scale": policy.config.guidance_scale,
               "num_inference_steps": policy.config.num_inference_steps, "plans": {}}
-    for plans in args.plans:
+    for spec in args.degrade:
+        degrade_plan(torch.zeros(1, 3, 1, 4, 4), spec, torch.Generator())  # a malformed spec fails before any episode
+    runs = [(plans, None) for plans in args.plans] + [("oracle", spec) for spec in args.degrade]
+    for plans, spec in runs:
         per_set = {}
-        for split in e["sets"]:
+        for split, texts in sets.items():
             start = time.time()
-            episodes = [run_episode(policy, pre, post, text, e["seed"] + k, plans, image_size)
-                        for text in tr.eval_instructions(recipe, split) for k in range(n)]
+            episodes = [run_episode(policy, pre, post, text, seed + k, plans, image_size, spec) for text in texts for k in range(n)]
             wins = sum(ep["success"] for ep in episodes)
             per_set[split] = {"success": tr.rate(wins, len(episodes)),
                               "progress": tr.mean_ci([ep["best_progress"] for ep in episodes]),
                               "seconds": round(time.time() - start, 1), "episodes": episodes}
-            print(f"{plans:>6} {split:<12} success {wins}/{len(episodes)}  "
+            if spec:
+                per_set[split]["plan_mse"] = float(np.mean([ep["plan_mse"] for ep in episodes]))
+            name = f"oracle_{spec}" if spec else plans
+            print(f"{name:>6} {split:<12} success {wins}/{len(episodes)}  "
                   f"progress {per_set[split]['progress']['mean']:.2f}  ({per_set[split]['seconds']} s)", flush=True)
-        report["plans"][plans] = per_set
+        report["plans"][name] = per_set
     if args.plan_error:
         report["plan_error"] = {}
-        for split in e["sets"]:
-            rows = [plan_error(policy, pre, text, e["seed"] + k, image_size)
-                    for text in tr.eval_instructions(recipe, split) for k in range(n)]
+        for split, texts in sets.items():
+            rows = [plan_error(policy, pre, text, seed + k, image_size) for text in texts for k in range(n)]
             summary = {}
             for name in ("model", "no_change"):
                 for measure in ("mse", "mse_changed"):

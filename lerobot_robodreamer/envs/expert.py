@@ -44,6 +44,7 @@ PUSH_ZONE_SLACK = 0.02  # a low TCP behind X on the push line, up to this much f
 GRASP_TIMEOUT = 5  # steps of closing without a grasp before re-approaching
 MAX_RETRIES = 3
 RETREAT_STEPS = 6  # demonstrations and goal images: steps of backing off after the first success
+PERTURB_LATEST = 30  # recovery demonstrations: the perturbation comes after up to this many expert steps
 
 
 @dataclass
@@ -152,7 +153,9 @@ class ScriptedExpert:
         u, tcp = self.axes[self.leg], self.env.tcp
         rel = tcp[:2] - x[:2]
         along, lateral = float(np.dot(rel, u)), abs(float(rel[0] * u[1] - rel[1] * u[0]))
-        if tcp[2] <= PUSH_Z + 0.01 and lateral <= PUSH_LOST / 2 and -PUSHER_BACKOFF - PUSH_ZONE_SLACK <= along < 0:
+        pushing = self.phase == "push"  # hysteresis: a push under way is lost only at PUSH_LOST, as before
+        if (tcp[2] <= PUSH_Z + (0.015 if pushing else 0.01) and lateral <= (PUSH_LOST if pushing else PUSH_LOST / 2)
+                and -PUSHER_BACKOFF - PUSH_ZONE_SLACK <= along < 0):
             self.phase = "push"
         elif (off_behind := float(np.max(np.abs(rel + PUSHER_BACKOFF * u)))) <= ALIGN_TOL or (
                 off_behind <= DESCEND_KEEP and tcp[2] < HOVER_Z - 0.01):
@@ -223,6 +226,8 @@ class ScriptedExpert:
 
     def _act_push(self) -> np.ndarray:
         env, x = self.env, self._x()
+        if env.grasped is not None:  # a policy closed the fingers around a block: let go and rise
+            return self._move(np.r_[env.tcp[:2], HOVER_Z], close=False)
         if self.leg >= len(self.legs) or self.phase == "retreat":
             self.phase, self.done = "retreat", True
             return self._retreat(close=True)
@@ -254,7 +259,7 @@ class ExpertEpisode:
     success: bool
 
 
-def record_expert(env, first_obs: dict, retreat_steps: int = 0, random_action_prob: float = 0.0, perturb_steps: int = 0,
+def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: int = 0,
                   rng: np.random.Generator | None = None) -> ExpertEpisode:
     """Run the expert from a just-reset env (whose reset returned `first_obs`) to the end of the episode.
 
@@ -262,29 +267,30 @@ def record_expert(env, first_obs: dict, retreat_steps: int = 0, random_action_pr
     gripper backs off the result, so the last frame shows it unoccluded) as long as the success holds;
     a step that undoes it is dropped and ends the episode.
 
-    Recovery demonstrations (for the inverse dynamics, which must act from states off the expert's path):
-    `perturb_steps` > 0 starts with a uniform random number in [0, perturb_steps] of random actions, and
-    `random_action_prob` replaces the expert's motion (not its gripper command, so a held block is not
-    dropped) by a uniform random one at that rate per step. The recorded actions are the executed ones, so
-    frames and actions stay consistent; the expert reads its phase from the state and recovers. (Gaussian
-    noise on every step was tried and fails: the expert's waypoints need millimetres, 28/30 episodes failed.)
+    A recovery demonstration (`perturb_steps` > 0, for the inverse dynamics, which must act from states off
+    the expert's path): the expert first acts for a uniform random number in [0, PERTURB_LATEST] of steps,
+    then 1 to `perturb_steps` uniform random actions follow (gripper included, so a held block may drop),
+    and the recording starts there: the episode is the expert finishing from a perturbed state. The lead-in
+    is not recorded because random actions cannot be read off frames: tried as labelled random motions
+    inside demonstrations, they pulled the inverse dynamics' actions towards zero (oracle-plan success 7/16
+    -> 1/16, docs/results.md).
     """
     base = getattr(env, "unwrapped", env)
-    if (random_action_prob or perturb_steps) and rng is None:
-        raise ValueError("record_expert: random_action_prob / perturb_steps need an rng (np.random.Generator).")
-    if not 0 <= random_action_prob <= 1 or perturb_steps < 0:
-        raise ValueError(f"record_expert: random_action_prob ({random_action_prob}) must be in [0, 1] and "
-                         f"perturb_steps ({perturb_steps}) >= 0.")
+    if perturb_steps < 0:
+        raise ValueError(f"record_expert: perturb_steps must be >= 0, got {perturb_steps}.")
+    if perturb_steps and rng is None:
+        raise ValueError("record_expert: perturb_steps > 0 needs an rng (np.random.Generator).")
     expert = ScriptedExpert(base)
-    n_random = int(rng.integers(0, perturb_steps + 1)) if perturb_steps else 0
+    if perturb_steps:
+        lead_in = [expert.act for _ in range(int(rng.integers(0, PERTURB_LATEST + 1)))]
+        lead_in += [lambda: rng.uniform(-1.0, 1.0, 4).astype(np.float32) for _ in range(int(rng.integers(1, perturb_steps + 1)))]
+        for act in lead_in:
+            first_obs, _, _, _, info = env.step(act())
+            if info["is_success"]:
+                break
     observations, actions, first_success = [first_obs], [], None
-    for t in range(base._max_episode_steps):
-        if t < n_random:
-            action = rng.uniform(-1.0, 1.0, 4).astype(np.float32)
-        else:
-            action = expert.act()
-            if random_action_prob and rng.random() < random_action_prob:
-                action = np.r_[rng.uniform(-1.0, 1.0, 3), action[3]].astype(np.float32)
+    for t in range(base._max_episode_steps - base._steps):
+        action = expert.act()
         obs, _, terminated, truncated, info = env.step(action)
         if first_success is not None and not info["is_success"]:
             break

@@ -60,3 +60,48 @@ def test_the_sampler_overrides_reach_the_sampler_and_the_report(oracle_plans, tm
     report = json.loads(out.read_text())
     assert (report["guidance_scale"], report["num_inference_steps"]) == (1.5, 3)
     assert len(report["plan_error"]["test_unseen"]["episodes"]) == 1
+
+
+def test_instructions_and_seed_choose_the_episodes_and_keep_the_report_layout(oracle_plans, tmp_path, monkeypatch):
+    """`--instructions` replaces the recipe's sets by one set 'custom', `--seed` is the first episode's seed, and
+    the expert's own run (the benchmark's ceiling) succeeds on them; `--out` keeps plans.<plans>.<set>.success."""
+    import json
+    import sys
+
+    out = tmp_path / "report.json"
+    monkeypatch.setattr(sys, "argv", ["tabletop_oracle_plans.py", "--checkpoint", str(SHIPPED), "--plans", "expert",
+                                      "--instructions", "pick red block, push blue block near green block",
+                                      "--episodes-per-instruction", "2", "--seed", "77", "--out", str(out)])
+    oracle_plans.main()
+    report = json.loads(out.read_text())
+    custom = report["plans"]["expert"]["custom"]
+    assert set(report["plans"]["expert"]) == {"custom"}
+    assert custom["success"]["successes"] == custom["success"]["n"] == 4
+    assert [(e["instruction"], e["seed"]) for e in custom["episodes"]] == [
+        ("pick red block", 77), ("pick red block", 78), ("push blue block near green block", 77), ("push blue block near green block", 78)]
+    assert report["seed"] == 77
+
+
+def test_bad_instructions_and_degrade_specs_are_refused_by_name(oracle_plans, monkeypatch):
+    import sys
+
+    import torch
+
+    with pytest.raises(ValueError, match="fly red block"):
+        oracle_plans.parse_instructions("pick red block,fly red block")
+    with pytest.raises(ValueError, match="lists no instruction"):
+        oracle_plans.parse_instructions(" , ")
+    for spec in ("noise", "blur:-1", "smear:0.5"):
+        with pytest.raises(ValueError, match="noise:SIGMA or blur:SIGMA"):
+            oracle_plans.degrade_plan(torch.zeros(1, 3, 2, 8, 8), spec, torch.Generator())
+
+
+def test_degraded_plans_move_away_from_the_oracle_plan_as_the_sigma_grows(oracle_plans):
+    import torch
+
+    video = torch.rand(1, 3, 4, 32, 32, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    for kind in ("noise", "blur"):
+        errors = [float((oracle_plans.degrade_plan(video, f"{kind}:{s}", torch.Generator().manual_seed(1)) - video).pow(2).mean())
+                  for s in (0, 0.1, 0.5, 1.5)]
+        assert errors[0] == 0 and errors == sorted(errors) and errors[-1] > 0.05, (kind, errors)
+        assert oracle_plans.degrade_plan(video, f"{kind}:0.5", torch.Generator()).shape == video.shape

@@ -70,19 +70,24 @@ def test_a_fresh_expert_continues_a_carry_midway():
     assert fresh.phase in ("release", "retreat")
 
 
-def test_recovery_demonstrations_record_the_executed_actions():
+def test_recovery_demonstrations_start_from_a_perturbed_state():
+    """perturb_steps: the recording starts after the expert's lead-in and the random actions, so the
+    episode is the expert finishing from somewhere off its own path (and it does finish)."""
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.expert import record_expert
 
-    env = RoboDreamerTabletopEnv(task="pick red block", image_size=32)
-    obs, _ = env.reset(seed=3)
-    snap = env.snapshot()
-    episode = record_expert(env, obs, random_action_prob=0.3, perturb_steps=5, rng=np.random.default_rng(1))
-    env.restore(snap)
-    for action, after in zip(episode.actions, episode.observations[1:]):  # replaying the actions gives the frames
-        np.testing.assert_array_equal(env.step(action)[0]["agent_pos"], after["agent_pos"])
-    with pytest.raises(ValueError, match="need an rng"):
+    env = RoboDreamerTabletopEnv(task="train", image_size=32)
+    rng = np.random.default_rng(1)
+    moved, solved = 0, 0
+    for seed in range(40, 50):
+        obs, _ = env.reset(seed=seed)
+        episode = record_expert(env, obs, perturb_steps=8, rng=rng)
+        moved += not np.allclose(episode.observations[0]["agent_pos"], obs["agent_pos"])
+        solved += episode.success
+        assert len(episode.observations) == len(episode.actions) + 1
+    assert moved >= 9 and solved >= 9, (moved, solved)
+    with pytest.raises(ValueError, match="needs an rng"):
         record_expert(env, obs, perturb_steps=3)
-    with pytest.raises(ValueError, match="random_action_prob"):
-        record_expert(env, obs, random_action_prob=1.5, rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="perturb_steps must be >= 0"):
+        record_expert(env, obs, perturb_steps=-1, rng=rng)
     env.close()
