@@ -8,8 +8,8 @@ this package registers, as side effects:
 - the processor step `robodreamer_parse_task` (saved pipelines name their steps by registry name),
 - the environment `robodreamer_tabletop` (`--env.type=robodreamer_tabletop`).
 
-It also hides a torchcodec that cannot load (no system FFmpeg), so that LeRobot's CLIs fall back to PyAV
-with one line instead of a traceback (`lerobot_robodreamer.video_backend`).
+It also shortens the warning LeRobot logs where torchcodec cannot load (no system FFmpeg) to one line
+instead of the whole error text (`lerobot_robodreamer.video_backend`).
 """
 
 from .configuration_robodreamer import RoboDreamerConfig
@@ -22,10 +22,10 @@ from .processor_image_bc import make_robodreamer_image_bc_pre_post_processors
 # The tabletop benchmark's EnvConfig (`robodreamer_tabletop`) registers itself on import; the module is
 # import-light (no mujoco until envs are created).
 import lerobot_robodreamer.envs.lerobot_config  # noqa: E402,F401
-from lerobot_robodreamer.video_backend import hide_unloadable_torchcodec  # noqa: E402
+from lerobot_robodreamer.video_backend import shorten_torchcodec_warning  # noqa: E402
 
 # Before LeRobot parses its config: `--dataset.video_backend`'s default tries torchcodec (see the module).
-hide_unloadable_torchcodec()
+shorten_torchcodec_warning()
 
 __all__ = [
     "RoboDreamerConfig", "RoboDreamerPolicy", "ParseTaskProcessorStep", "make_robodreamer_pre_post_processors",
