@@ -23,6 +23,7 @@ state dict) and runs them after its own plan at inference.
 
 from __future__ import annotations
 
+import logging
 from collections import deque
 
 import numpy as np
@@ -166,6 +167,40 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             video = F.interpolate(video, scale_factor=scale, mode="nearest")
         video = ((video.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8)
         return video.permute(0, 2, 3, 1).cpu().numpy()
+
+    @classmethod
+    def _load_as_safetensor(cls, model: "RoboDreamerPolicy", model_file: str, map_location: str, strict: bool):
+        """LeRobot's loading, except for an inverse-dynamics stage at a new plan layout.
+
+        The IDM reads `frame_stride` actions per frame pair, so its head's shape follows the layout. A stage
+        ``--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics] --policy.frame_stride=4`` keeps the
+        checkpoint's world model and the IDM's tensors that still fit (its backbone); those of another shape (the
+        action head's last layer) start from their initialisation, with a warning naming them. Any other shape
+        mismatch is an error naming the tensors.
+        """
+        from safetensors import safe_open
+        from safetensors.torch import load_file
+
+        expected = model.state_dict()
+        with safe_open(model_file, framework="pt") as f:
+            stored = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
+        mismatched = sorted(k for k, shape in stored.items() if k in expected and shape != tuple(expected[k].shape))
+        if not mismatched:
+            return super()._load_as_safetensor(model, model_file, map_location, strict)
+        idm_only = all(k.startswith("planner.inverse_dynamics.") for k in mismatched)
+        if not (idm_only and "inverse_dynamics" in model.config.train_parts):
+            raise ValueError(
+                f"{model_file} holds tensors of other shapes than this config builds: "
+                + ", ".join(f"{k} {stored[k]} vs {tuple(expected[k].shape)}" for k in mismatched[:4])
+                + ("" if idm_only else ". Only the inverse dynamics may change shape (a new frame_stride), and only "
+                   "in a stage that trains it (--policy.train_parts=[inverse_dynamics]).")
+            )
+        state = {k: v for k, v in load_file(model_file, device="cpu").items() if k not in mismatched}
+        model.load_state_dict(state, strict=False)
+        logging.getLogger(__name__).warning(
+            "The checkpoint's inverse dynamics has another layout (frame_stride=%d now): these tensors start from "
+            "their initialisation, the rest from the checkpoint: %s", model.config.frame_stride, ", ".join(mismatched))
+        return model
 
     # ---- input checks -----------------------------------------------------------------------------------
     @staticmethod

@@ -1,14 +1,16 @@
 """``robodreamer-make-demos``: scripted-expert demonstrations of the tabletop as a LeRobotDataset v3.
 
     robodreamer-make-demos --split train --episodes 600 --output data/tabletop_train [--seed 0]
-        [--image-size 64] [--video/--no-video] [--resume] [--shard-size 25]
+        [--image-size 64] [--video/--no-video] [--resume] [--shard-size 25] [--perturb-steps 8 --perturb-fraction 0.5]
 
 Features: ``observation.image`` (P, P, 3; video or image), ``observation.state`` (4,), ``action`` (4,),
 the instruction as the task of every frame, fps 10, and ``meta/robodreamer_components.json``. After
 its first success the expert backs off for up to ``RETREAT_STEPS`` steps (while the success holds),
 and the episode ends with that successful observation paired with a no-op action, so its video ends in
 an unoccluded goal state. Only successful expert episodes are kept; failed attempts are retried with the
-next seed, counted, and reported (also in ``meta/robodreamer_demos.json``).
+next seed, counted, and reported (also in ``meta/robodreamer_demos.json``). ``--perturb-steps`` makes a
+``--perturb-fraction`` of the episodes recovery demonstrations for the inverse dynamics: the expert
+finishing from a perturbed state (``expert.record_expert``).
 
 Determinism: episode i gets instruction ``episode_instruction(instructions, i, seed)`` and reset seed
 ``episode_seed(i, attempt, seed)`` (>= DEMO_SEED_BASE, so evaluation seeds below it stay held out).
@@ -70,13 +72,24 @@ def dataset_features(image_size: int, video: bool) -> dict:
     }
 
 
-def generate_episode(env, instruction: str, index: int, seed: int) -> tuple[list[dict], int]:
-    """Expert frames of a successful episode (retrying fresh seeds) and the number of failed attempts."""
+def is_recovery_episode(index: int, seed: int, perturb_fraction: float) -> bool:
+    """Whether episode `index` is a recovery demonstration: a seeded draw per episode, so resuming agrees."""
+    return perturb_fraction > 0 and float(np.random.default_rng([seed, index, 7]).random()) < perturb_fraction
+
+
+def generate_episode(env, instruction: str, index: int, seed: int, perturb_steps: int = 0,
+                     perturb_fraction: float = 1.0) -> tuple[list[dict], int]:
+    """Expert frames of a successful episode (retrying fresh seeds) and the number of failed attempts.
+
+    With `perturb_steps`, a `perturb_fraction` of the episodes are recovery demonstrations (`record_expert`):
+    the expert finishing from a state reached by its own lead-in and up to `perturb_steps` random actions."""
     from .expert import RETREAT_STEPS, record_expert
 
+    recovery = perturb_steps > 0 and is_recovery_episode(index, seed, perturb_fraction)
     for attempt in range(MAX_ATTEMPTS):
         obs, _ = env.reset(seed=episode_seed(index, attempt, seed), options={"instruction": instruction})
-        episode = record_expert(env, obs, retreat_steps=RETREAT_STEPS)
+        rng = np.random.default_rng([seed, index, attempt]) if recovery else None
+        episode = record_expert(env, obs, retreat_steps=RETREAT_STEPS, perturb_steps=perturb_steps if recovery else 0, rng=rng)
         if episode.success:
             hold = np.r_[0.0, 0.0, 0.0, episode.actions[-1][3]].astype(np.float32)  # no-op: keep the gripper
             return [
@@ -97,6 +110,7 @@ def _plan(args: argparse.Namespace, instructions: list[str]) -> dict:
     return {
         "split": args.split, "episodes": args.episodes, "seed": args.seed, "image_size": args.image_size,
         "video": args.video, "n_distractors": args.n_distractors, "shard_size": args.shard_size,
+        "perturb_steps": args.perturb_steps, "perturb_fraction": args.perturb_fraction,
         "repo_id": args.repo_id, "instructions": instructions,
     }  # fmt: skip
 
@@ -118,7 +132,7 @@ def _write_shard(env, root: Path, args, plan: dict, tasks: list[str], start: int
     try:
         for index in range(start, stop):
             instruction = episode_instruction(plan["instructions"], index, args.seed)
-            frames, failed = generate_episode(env, instruction, index, args.seed)
+            frames, failed = generate_episode(env, instruction, index, args.seed, args.perturb_steps, args.perturb_fraction)
             failures += failed
             writer.add_episode(frames, instruction)
             bar.update(1)
@@ -157,6 +171,9 @@ def make_demos(args: argparse.Namespace) -> Path:
     from .env import RoboDreamerTabletopEnv
 
     instructions = [ins.text for ins in resolve_task(args.split)]
+    if args.perturb_steps < 0 or not 0 <= args.perturb_fraction <= 1:
+        raise ValueError(f"--perturb-steps ({args.perturb_steps}) must be >= 0 and --perturb-fraction "
+                         f"({args.perturb_fraction}) in [0, 1].")
     if args.episodes < 1 or args.shard_size < 1:
         raise ValueError(f"--episodes ({args.episodes}) and --shard-size ({args.shard_size}) must be >= 1.")
     if not 0 <= args.seed < 2**31:
@@ -225,6 +242,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run into --output")
     ap.add_argument("--shard-size", type=int, default=25, help="episodes per resumable shard")
     ap.add_argument("--n-distractors", type=int, default=0)
+    ap.add_argument("--perturb-steps", type=int, default=0,
+                    help="recovery demonstrations: the expert finishes from a state reached by its own lead-in and "
+                         "1..N random actions (unrecorded); 0 = plain demonstrations")
+    ap.add_argument("--perturb-fraction", type=float, default=1.0,
+                    help="with --perturb-steps, the fraction of episodes that are recovery demonstrations")
     ap.add_argument("--repo-id", default="local/robodreamer_tabletop")
     return ap
 

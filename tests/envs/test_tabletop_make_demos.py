@@ -231,3 +231,26 @@ def test_episode_assignment_is_deterministic_and_held_out():
     assert sorted(first[: len(instructions)]) == sorted(instructions)  # balanced: each once per pass
     assert make_demos.episode_seed(0, 0, 0) >= DEMO_SEED_BASE
     assert len({make_demos.episode_seed(i, a, s) for i in range(20) for a in range(3) for s in range(3)}) == 180
+
+
+def test_recovery_demonstrations_replace_the_chosen_episodes(tmp_path, capsys):
+    """--perturb-steps/--perturb-fraction: the chosen episodes start where the perturbation left the scene
+    (not at the reset state, where the gripper is at home); the others are the plain demonstrations."""
+    plain, recovery = tmp_path / "plain", tmp_path / "recovery"
+    run(plain, "--episodes", "6", "--no-video", "--image-size", "32")
+    run(recovery, "--episodes", "6", "--no-video", "--image-size", "32", "--perturb-steps", "6", "--perturb-fraction", "0.5")
+    _, a, _ = columns(plain)
+    _, b, _ = columns(recovery)
+    chosen = [make_demos.is_recovery_episode(i, 0, 0.5) for i in range(6)]
+    assert 0 < sum(chosen) < 6
+    for i, is_recovery in enumerate(chosen):
+        first_a = a[OBS_STATE][np.flatnonzero(a["episode_index"] == i)[0]]
+        first_b = b[OBS_STATE][np.flatnonzero(b["episode_index"] == i)[0]]
+        assert np.array_equal(first_a, first_b) != is_recovery, i
+        if not is_recovery:
+            assert np.array_equal(a[ACTION][a["episode_index"] == i], b[ACTION][b["episode_index"] == i])
+    record = json.loads((recovery / make_demos.RECORD_FILE).read_text())
+    assert (record["perturb_steps"], record["perturb_fraction"]) == (6, 0.5)
+    with pytest.raises(SystemExit):
+        run(tmp_path / "bad", "--episodes", "1", "--perturb-steps", "3", "--perturb-fraction", "1.5")
+    assert "--perturb-fraction" in capsys.readouterr().err
