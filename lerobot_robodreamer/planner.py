@@ -37,8 +37,15 @@ class RoboDreamerPlanner(nn.Module):
         self.inverse_dynamics = inverse_dynamics
         self.frame_stride = frame_stride
 
-    def inverse_dynamics_loss(self, frames: Tensor, states: Tensor, actions: Tensor, action_is_pad: Tensor | None) -> Tensor:
-        """frames (B, K+1, C, H, W) in [-1, 1], states (B, K+1, S), actions (B, K*stride, A) -> masked MSE."""
+    def inverse_dynamics_loss(self, frames: Tensor, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
+                              plan_noise: float = 0.0) -> Tensor:
+        """frames (B, K+1, C, H, W) in [-1, 1], states (B, K+1, S), actions (B, K*stride, A) -> masked MSE.
+
+        `plan_noise`: Gaussian noise of that std on the future frames 1..K (what a world model imagines at
+        inference; frame 0 is the real observation), clamped to [-1, 1]."""
+        if plan_noise > 0:
+            future = (frames[:, 1:] + plan_noise * torch.randn_like(frames[:, 1:])).clamp(-1, 1)
+            frames = torch.cat([frames[:, :1], future], dim=1)
         b, k1 = frames.shape[:2]
         pairs = k1 - 1
         frame_a = frames[:, :-1].reshape(b * pairs, *frames.shape[2:])

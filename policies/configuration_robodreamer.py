@@ -163,6 +163,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     idm_loss_weight: float = 1.0
     idm_pretrained_path: str | None = None  # optional local torchvision ResNet-18 state dict
     idm_backbone: str = "resnet18"  # the paper's; "small_cnn" (~0.6 M parameters) for small CPU checkpoints
+    # Training only, not in the paper: Gaussian noise of this std ([-1, 1] pixels) on the future frames the IDM
+    # reads, so that it acts on imperfect imagined frames as well as on the dataset's exact ones (0 = off).
+    idm_plan_noise: float = 0.0
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
@@ -216,6 +219,8 @@ class RoboDreamerConfig(PreTrainedConfig):
         self.train_parts = _str_tuple(self.train_parts)
         if not self.train_parts or any(p not in TRAIN_PARTS for p in self.train_parts):
             raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PARTS}. Got {self.train_parts=}.")
+        if not 0 <= self.idm_plan_noise <= 2:
+            raise ValueError(f"idm_plan_noise is a std on [-1, 1] pixels, expected in [0, 2]. Got {self.idm_plan_noise=}.")
         if self.idm_backbone not in IMAGE_BACKBONES:
             raise ValueError(f"idm_backbone must be one of {IMAGE_BACKBONES}. Got {self.idm_backbone=}.")
         if self.prediction_type not in ("v_prediction", "epsilon", "sample"):

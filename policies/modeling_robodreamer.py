@@ -103,7 +103,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if "inverse_dynamics" in cfg.train_parts:
             states = self._require(batch, OBS_STATE)[:, :k1]
             actions = self._require(batch, ACTION)
-            idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"))
+            idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"),
+                                                          plan_noise=cfg.idm_plan_noise)
             loss = loss + cfg.idm_loss_weight * idm_loss
             info["idm_loss"] = idm_loss.item()
         return loss, info

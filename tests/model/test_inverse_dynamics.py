@@ -66,3 +66,26 @@ def test_prepare_frames_resizes_and_maps_to_minus_one_one():
     assert out.min() >= -1 and out.max() <= 1
     flat = torch.full((1, 3, 64, 64), 0.5)
     torch.testing.assert_close(prepare_frames(flat, 32), torch.zeros(1, 3, 32, 32))
+
+
+def test_plan_noise_reaches_only_the_imagined_frames():
+    """`plan_noise` perturbs frames 1..K (what a world model imagines), never frame 0 (the real observation)."""
+    from lerobot_robodreamer.planner import RoboDreamerPlanner
+
+    seen = []
+
+    class Recorder(InverseDynamicsModel):
+        def forward(self, frame_a, frame_b, state):
+            seen.append((frame_a.clone(), frame_b.clone()))
+            return super().forward(frame_a, frame_b, state)
+
+    planner = RoboDreamerPlanner(None, Recorder(state_dim=4, action_dim=4, actions_per_pair=2, backbone="small_cnn"), 2)
+    frames = torch.zeros(3, 3, 3, 16, 16)  # (B, K+1, C, H, W): K = 2 pairs
+    args = (torch.zeros(3, 3, 4), torch.zeros(3, 4, 4), None)
+    clean = planner.inverse_dynamics_loss(frames, *args)
+    noisy = planner.inverse_dynamics_loss(frames, *args, plan_noise=0.3)
+    (_, b0), (a1, b1) = seen
+    first_frames = a1.view(3, 2, 3, 16, 16)[:, 0]
+    assert torch.equal(first_frames, frames[:, 0])  # frame 0 untouched
+    assert 0.2 < b1.std().item() < 0.4 and torch.equal(b0, torch.zeros_like(b0))
+    assert not torch.isclose(clean, noisy)

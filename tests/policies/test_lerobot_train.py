@@ -44,9 +44,11 @@ def test_reloaded_checkpoint_is_identical_and_acts_for_a_batch_of_two(trained_ch
 
 
 @pytest.mark.slow
-def test_a_second_stage_trains_only_the_inverse_dynamics_of_a_checkpoint(trained_checkpoint, synthetic_dataset, tmp_path):
+@pytest.mark.parametrize("layout", [[], ["--policy.frame_stride=1", "--policy.replan_every=1"]], ids=["same_layout", "new_frame_stride"])
+def test_a_second_stage_trains_only_the_inverse_dynamics_of_a_checkpoint(trained_checkpoint, synthetic_dataset, tmp_path, layout):
     """`--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]` through lerobot-train: the world
-    model (and its EMA) come out bit-identical, the inverse dynamics changed."""
+    model (and its EMA) come out bit-identical, the inverse dynamics changed. At a new frame stride the IDM's
+    action head changes shape: it starts from its initialisation there, and the stage saves the new layout."""
     import os
     import subprocess
     import sys
@@ -59,10 +61,11 @@ def test_a_second_stage_trains_only_the_inverse_dynamics_of_a_checkpoint(trained
            "--policy.train_parts=[inverse_dynamics]", "--policy.device=cpu", "--policy.push_to_hub=false",
            "--dataset.repo_id=local/synthetic", f"--dataset.root={synthetic_dataset}", "--dataset.video_backend=pyav",
            f"--output_dir={out}", "--steps=3", "--batch_size=2", "--save_freq=3", "--log_freq=1", "--num_workers=0",
-           "--wandb.enable=false"]
+           "--wandb.enable=false", *layout]
     proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=900)
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-4000:])
     assert "idm_loss" in proc.stdout + proc.stderr and "diffusion_loss" not in proc.stdout + proc.stderr
+    assert ("inverse dynamics has another layout" in proc.stdout + proc.stderr) == bool(layout)
     before = load_file(trained_checkpoint / "model.safetensors")
     after = load_file(out / "checkpoints" / "000003" / "pretrained_model" / "model.safetensors")
     assert set(before) == set(after)
@@ -70,4 +73,9 @@ def test_a_second_stage_trains_only_the_inverse_dynamics_of_a_checkpoint(trained
     idm = [k for k in before if k.startswith("planner.inverse_dynamics.")]
     assert world and idm
     assert all(torch.equal(before[k], after[k]) for k in world)
-    assert any(not torch.equal(before[k], after[k]) for k in idm)
+    assert any(before[k].shape != after[k].shape or not torch.equal(before[k], after[k]) for k in idm)
+    if layout:
+        import json
+
+        saved = json.loads((out / "checkpoints" / "000003" / "pretrained_model" / "config.json").read_text())
+        assert saved["frame_stride"] == 1 and after["planner.inverse_dynamics.head.4.bias"].shape != before["planner.inverse_dynamics.head.4.bias"].shape

@@ -182,6 +182,8 @@ def test_config_errors_name_the_field():
         RoboDreamerConfig(device="cpu", replan_every=100)
     with pytest.raises(ValueError, match="text_ngrams"):
         RoboDreamerConfig(device="cpu", text_ngrams=0)
+    with pytest.raises(ValueError, match="idm_plan_noise"):
+        RoboDreamerConfig(device="cpu", idm_plan_noise=-0.1)
     with pytest.raises(ValueError, match="image input feature"):
         RoboDreamerPolicy(RoboDreamerConfig(device="cpu", input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (4,))},
                                             output_features={ACTION: PolicyFeature(FeatureType.ACTION, (4,))}))

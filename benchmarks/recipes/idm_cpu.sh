@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The inverse-dynamics stage of the shipped CPU checkpoint (issue 17), start to finish on 2 CPU cores:
+#   1. 2,000 expert demonstrations, half of them recovery demonstrations (the expert finishing from a state
+#      left by up to 8 random actions), about 10 min on one core;
+#   2. lerobot-train of the inverse dynamics alone (the world model is kept and never run) at the new plan
+#      layout, frame_stride 4 (4 actions per frame pair, re-planning every 4 steps), <= 60 min;
+#   3. the closed loop on oracle plans (a perfect world model), 8 instructions x 4 episodes per set.
+# Usage: bash benchmarks/recipes/idm_cpu.sh [OUT=outputs/idm] [STEPS=2000]
+# Then, to ship it: copy OUT/train/checkpoints/last/pretrained_model/* into checkpoints/robodreamer_tabletop_cpu/.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+OUT=${1:-outputs/idm}
+STEPS=${2:-2000}
+BIN=.venv/bin
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
+mkdir -p "$OUT"
+if [ ! -f "$OUT/data/meta/info.json" ]; then
+  $BIN/robodreamer-make-demos --split train --episodes 2000 --seed 0 --no-video --image-size 64 \
+    --perturb-steps 8 --perturb-fraction 0.5 --output "$OUT/data"
+fi
+$BIN/lerobot-train --policy.path=checkpoints/robodreamer_tabletop_cpu --policy.train_parts=[inverse_dynamics] \
+  --policy.frame_stride=4 --policy.replan_every=4 \
+  --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$OUT/data" --dataset.video_backend=pyav \
+  --policy.device=cpu --num_workers=1 --log_freq=100 --wandb.enable=false --policy.push_to_hub=false \
+  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=64 --save_freq="$STEPS" --seed=0 2>&1 | tee "$OUT/train.log"
+$BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint "$OUT/train/checkpoints/last/pretrained_model" \
+  --plans oracle --episodes-per-instruction 4 --out "$OUT/oracle_plans.json"
