@@ -3,7 +3,7 @@
     python benchmarks/tabletop_results.py demos  --recipe cpu       # scripted-expert demonstrations
     python benchmarks/tabletop_results.py train  --recipe cpu --method robodreamer [--seed 0]
     python benchmarks/tabletop_results.py eval   --recipe cpu --row a_robodreamer [--seed 0]
-    python benchmarks/tabletop_results.py align  --recipe cpu --row a_robodreamer [--seed 0]
+    python benchmarks/tabletop_results.py align  --recipe cpu --row a_robodreamer [--seed 0]   # scored by tabletop_plan_alignment.py
     python benchmarks/tabletop_results.py report --recipe cpu
     python benchmarks/tabletop_results.py ship   --recipe cpu --row a_robodreamer   # -> checkpoints/
 
@@ -187,60 +187,45 @@ def summarise_eval(info: dict) -> dict:
 
 
 def cmd_align(recipe: dict, out: Path, args) -> None:
-    """Plan alignment: one plan from each evaluation episode's first frame, judged by the colour detector."""
-    import numpy as np
-    import torch
-    from lerobot.policies.factory import make_pre_post_processors
-
-    from lerobot_policy_robodreamer import RoboDreamerPolicy
-    from lerobot_robodreamer.envs.alignment import plan_alignment
+    """Plan alignment: one plan from each evaluation episode's first frame, judged by the colour detector, beside
+    the no-change plan and the expert's look-ahead over the same horizon (`tabletop_plan_alignment.score_episode`)."""
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
-    from lerobot_robodreamer.envs.tasks import parse_task
 
+    scoring = plan_alignment_module()
     row, e = recipe["rows"][args.row], recipe["eval"]
     ckpt = checkpoint_dir(out, row["method"], args.seed, eval_step(recipe, row))
-    policy = RoboDreamerPolicy.from_pretrained(ckpt).eval()
+    policy, pre = scoring.load_policy(ckpt)
     for flag in row["eval_flags"]:  # the row's composition, e.g. --policy.plan_with=[language,goal_image]
         if flag.startswith("--policy.plan_with="):
             policy.config.plan_with = tuple(flag.split("=", 1)[1].strip("[]").split(","))
-    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
-    policy.config.save_predicted_video = True
     size = policy.config.image_features[policy.config.camera_key].shape[-1]
+    keep = ("instruction", "seed", "aligned", "static_plan_aligned", "oracle_aligned", "relation")
     result = {}
     for split in e["sets"]:
         rows = []
         for text in eval_instructions(recipe, split):
             env = RoboDreamerTabletopEnv(task=text, image_size=size)
             for k in range(e["episodes_per_instruction"]):
-                seed = e["seed"] + k
-                obs, _ = env.reset(seed=seed)
-                frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
-                batch = {policy.config.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text}
-                if row.get("goal_image"):
-                    batch[policy.config.goal_image_key] = torch.from_numpy(env.render_goal()).permute(2, 0, 1).float() / 255
-                policy.reset()
-                policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
-                plan = policy.decode_predicted_latents(policy.last_predicted_latents)  # (T, H, W, 3) uint8
-                first = (frame.permute(1, 2, 0).numpy() * 255).astype("uint8")
-                verdict = plan_alignment(resize_frames([first, *plan], first.shape[0]), parse_task(text))
-                static = plan_alignment(np.stack([first, first]), parse_task(text))  # reference: nothing moves
-                ins = parse_task(text)
-                rows.append({"instruction": text, "seed": seed, "aligned": bool(verdict["aligned"]),
-                             "static_plan_aligned": bool(static["aligned"]), "relation": ins.relation or ins.verb})
+                verdict = scoring.score_episode(policy, pre, env, text, e["seed"] + k, goal_image=bool(row.get("goal_image")))
+                rows.append({key: verdict[key] for key in keep})
             env.close()
         result[split] = rows
     path = out / "align" / f"{args.row}_s{args.seed}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2))
     for split, rows in result.items():
-        print(f"{split}: {sum(r['aligned'] for r in rows)}/{len(rows)} plans aligned")
+        print(f"{split}: {sum(r['aligned'] for r in rows)}/{len(rows)} plans aligned "
+              f"(no-change {sum(r['static_plan_aligned'] for r in rows)}, oracle {sum(r['oracle_aligned'] for r in rows)})")
 
 
-def resize_frames(frames, size: int):
-    import numpy as np
-    from PIL import Image
+def plan_alignment_module():
+    """benchmarks/tabletop_plan_alignment.py, loaded by path (benchmarks/ is no package)."""
+    import importlib.util
 
-    return np.stack([np.asarray(Image.fromarray(f).resize((size, size), Image.BILINEAR)) for f in frames])
+    spec = importlib.util.spec_from_file_location("tabletop_plan_alignment", REPO / "benchmarks" / "tabletop_plan_alignment.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:

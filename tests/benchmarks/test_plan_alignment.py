@@ -1,0 +1,128 @@
+"""The plan-scoring command (benchmarks/tabletop_plan_alignment.py) and `tabletop_results.py align` on top of it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench_scripts import load_benchmark
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+# Its no-change plan is aligned at seed 1001 and not at 1000 (the block already sits behind): the counts differ
+TEXT = "move green block behind red block"
+
+
+@pytest.fixture(scope="module")
+def scoring():
+    return load_benchmark("tabletop_plan_alignment")
+
+
+@pytest.fixture
+def still_world_model(monkeypatch):
+    """A world model that repeats the current frame for every plan frame; records the frame counts and the goal
+    modalities each plan was asked for."""
+    from types import SimpleNamespace
+
+    from lerobot_robodreamer.world_model import VideoWorldModel
+
+    asked = SimpleNamespace(frames=[], goals=[])
+
+    def sample(self, first_frame, instructions, components, num_frames, *args, goals=None, **kwargs):
+        asked.frames.append(num_frames)
+        asked.goals.append(sorted(goals or ()))
+        return first_frame[:, :, None].expand(-1, -1, num_frames, -1, -1)
+
+    monkeypatch.setattr(VideoWorldModel, "sample", sample)
+    return asked
+
+
+def oracle_verdicts(text: str, seeds, num_frames: int, frame_stride: int) -> list[bool]:
+    """The expert look-ahead's frames scored directly with the colour detector."""
+    from lerobot_robodreamer.envs.alignment import plan_alignment
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.oracle import ExpertLookahead
+
+    env = RoboDreamerTabletopEnv(task=text, image_size=64)
+    out = []
+    try:
+        for seed in seeds:
+            obs, _ = env.reset(seed=seed)
+            oracle = ExpertLookahead(env)
+            oracle.reset()
+            out.append(bool(plan_alignment(np.stack([obs["pixels"], *oracle.plan(num_frames, frame_stride)]), text)["aligned"]))
+    finally:
+        env.close()
+    return out
+
+
+def test_a_still_model_scores_like_the_no_change_plan_and_the_oracle_like_its_frames(scoring, still_world_model, tmp_path):
+    out = tmp_path / "align.json"
+    report = scoring.main(["--checkpoint", str(SHIPPED), "--instructions", TEXT, "--episodes-per-instruction", "2",
+                           "--seed", "1000", "--out", str(out)])
+    written = json.loads(out.read_text())
+    assert written == json.loads(json.dumps(report))
+    assert {"aligned", "plans", "reference_aligned", "oracle_aligned"} <= set(written)
+    assert written["plans"] == 2 and still_world_model.frames == [4, 4]  # the checkpoint's plan_frames, one plan per episode
+    assert written["aligned"] == written["reference_aligned"] == 1
+    assert [e["seed"] for e in written["episodes"]] == [1000, 1001]
+    assert [e["aligned"] for e in written["episodes"]] == [e["static_plan_aligned"] for e in written["episodes"]] == [False, True]
+    expected = oracle_verdicts(TEXT, [1000, 1001], 4, 8)
+    assert [e["oracle_aligned"] for e in written["episodes"]] == expected
+    assert written["oracle_aligned"] == sum(expected)
+    assert written["per_instruction"] == {TEXT: {k: written[k] for k in ("plans", "aligned", "reference_aligned", "oracle_aligned")}}
+    assert written["rates"]["reference"]["successes"] == 1 and written["rates"]["reference"]["n"] == 2
+    low, high = written["rates"]["oracle"]["ci95"]
+    assert 0 <= low <= written["rates"]["oracle"]["rate"] <= high <= 1
+    assert (written["checkpoint"], written["horizon_frames"], written["frame_stride"]) == ("checkpoints/robodreamer_tabletop_cpu", 4, 8)
+    assert "--episodes-per-instruction 2" in written["command"]
+    assert set(written["episodes"][0]["checks"]) == {"model", "still", "oracle"}
+
+
+def test_horizon_frames_sets_the_model_and_oracle_horizon_and_split_names_resolve(scoring, still_world_model, tmp_path, monkeypatch):
+    from lerobot_robodreamer.envs.split import resolve_task
+
+    unseen = [ins.text for ins in resolve_task("test_unseen")]
+    assert scoring.parse_instructions("test_unseen") == unseen
+    assert scoring.parse_instructions(f" {unseen[1]} , test_unseen,") == [unseen[1], unseen[0], *unseen[2:]]  # de-duplicated
+    monkeypatch.setattr(scoring, "parse_instructions", lambda text: [TEXT])  # one instruction is enough here
+    report = scoring.main(["--checkpoint", str(SHIPPED), "--instructions", "test_unseen", "--seed", "1001",
+                           "--horizon-frames", "2", "--out", str(tmp_path / "h2.json")])
+    assert still_world_model.frames == [2] and report["horizon_frames"] == 2 and report["horizon_steps"] == 16
+    assert report["oracle_aligned"] == sum(oracle_verdicts(TEXT, [1001], 2, 8))
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--instructions", "pick red block,fly red block"], "fly red block"),
+    (["--instructions", "test_unknown"], "test_unknown"),
+    (["--instructions", " , "], "lists no instruction"),
+    (["--instructions", TEXT, "--episodes-per-instruction", "0"], "--episodes-per-instruction 0: must be at least 1"),
+    (["--instructions", TEXT, "--horizon-frames", "0"], "--horizon-frames 0"),
+    (["--instructions", TEXT, "--checkpoint", "no/such/checkpoint"], "no/such/checkpoint"),
+])
+def test_bad_input_is_refused_by_name(scoring, tmp_path, flags, message):
+    out = tmp_path / "never.json"
+    with pytest.raises(SystemExit, match=message):
+        scoring.main([*flags, "--out", str(out)])
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("row", ["a_robodreamer", "d_goal_image"])  # language alone; language + the episode's goal image
+def test_tabletop_results_align_scores_with_it_and_keeps_its_layout(scoring, still_world_model, tmp_path, monkeypatch, row):
+    import argparse
+
+    results = load_benchmark("tabletop_results")
+    recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
+    recipe["eval"].update(sets=["test_seen"], episodes_per_instruction=2, seed=1000)
+    monkeypatch.setattr(results, "eval_instructions", lambda recipe, split: [TEXT])
+    monkeypatch.setattr(results, "checkpoint_dir", lambda *a, **k: SHIPPED)
+    results.cmd_align(recipe, tmp_path, argparse.Namespace(row=row, seed=0))
+    rows = json.loads((tmp_path / "align" / f"{row}_s0.json").read_text())["test_seen"]
+    assert [set(r) for r in rows] == [{"instruction", "seed", "relation", "aligned", "static_plan_aligned", "oracle_aligned"}] * 2
+    assert [(r["seed"], r["aligned"], r["static_plan_aligned"]) for r in rows] == [(1000, False, False), (1001, True, True)]
+    assert [r["oracle_aligned"] for r in rows] == oracle_verdicts(TEXT, [1000, 1001], 4, 8)
+    assert still_world_model.goals == [["goal_image"] if row == "d_goal_image" else []] * 2
+    assert results.pool_alignment({"0": {"test_seen": rows}})["test_seen"]["static_plan"]["successes"] == 1
