@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .layout import PUSHER_BACKOFF
+from .tasks import SETTLED_MAX_SPEED, check_success
 from .world import BLOCK_HALF, BOWL_FLOOR, HOME_TCP
 
 HOVER_Z = 0.15  # empty-gripper travel height of the TCP (fingertips 3.5 cm above block tops)
@@ -121,9 +122,15 @@ class ScriptedExpert:
             return
         if self.carry_to is not None and float(np.max(np.abs(x[:2] - self.carry_to))) <= PLACED_TOL \
                 and x[2] <= self._surface_z() + BLOCK_HALF + 0.01:
-            if self.phase != "release":
-                self.phase, self.done = "retreat", True
-            return
+            state = env.scene_state()
+            settling = state.speeds.get(env.instruction.obj, 0.0) > SETTLED_MAX_SPEED
+            if self.phase == "release" or settling or check_success(env.instruction, state):
+                if self.phase != "release":
+                    self.phase, self.done = "retreat", True
+                return
+            # set down near the destination but the relation does not hold (a policy released it off the
+            # mark): pick it up again, below
+            self.done = False
         if self.phase == "retreat" and self.done:  # gave up after MAX_RETRIES
             return
         if self.rising:  # after a failed grasp: up to the travel height before trying again
