@@ -34,7 +34,7 @@ import torch
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from tabletop_oracle_plans import degrade_plan, results_module, run_episode  # noqa: E402
+from tabletop_oracle_plans import parse_degrade, results_module, run_episode  # noqa: E402
 
 
 def load_demos(root: Path, image_size: int) -> dict:
@@ -148,7 +148,7 @@ def main() -> None:
     start = time.time()
     for spec in args.degrade:
         if spec != "none":
-            degrade_plan(torch.zeros(1, 3, 1, 4, 4), spec, torch.Generator())  # a malformed spec fails before training
+            parse_degrade(spec)  # a malformed spec fails before training
     demos = pool_demos([load_demos(path, cfg.image_size) for path in args.data])
     demos["stats"] = checkpoint_stats(args.checkpoint)
     print(f"loaded {len(demos['episode'])} frames in {time.time() - start:.0f} s", flush=True)

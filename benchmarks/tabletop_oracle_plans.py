@@ -49,24 +49,30 @@ def oracle_video(frames: np.ndarray, size: int) -> torch.Tensor:
     return prepare_frames(video, size).transpose(0, 1)[None]
 
 
-def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator) -> torch.Tensor:
-    """An oracle plan (1, 3, T, S, S) in [-1, 1] made imperfect: ``noise:SIGMA`` adds Gaussian pixel noise of
-    that standard deviation (on the [-1, 1] scale), ``blur:SIGMA`` a Gaussian blur of that width in pixels."""
-    import torchvision.transforms.functional as TF
-
+def parse_degrade(spec: str) -> tuple[str, float]:
+    """``noise:SIGMA`` or ``blur:SIGMA`` -> (kind, sigma); anything else is a ValueError naming the spec."""
     kind, _, value = spec.partition(":")
     try:
         amount = float(value)
     except ValueError:
         amount = -1.0
-    if kind not in ("noise", "blur") or amount < 0:
+    if kind not in ("noise", "blur") or not amount >= 0:
         raise ValueError(f"--degrade {spec!r}: expected noise:SIGMA or blur:SIGMA with SIGMA >= 0, e.g. noise:0.1 or blur:1.0")
+    return kind, amount
+
+
+def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator) -> torch.Tensor:
+    """An oracle plan (1, 3, T, S, S) in [-1, 1] made imperfect: ``noise:SIGMA`` adds Gaussian pixel noise of
+    that standard deviation (on the [-1, 1] scale), ``blur:SIGMA`` a Gaussian blur of that width in pixels."""
+    import torchvision.transforms.functional as TF
+
+    kind, amount = parse_degrade(spec)
     if amount == 0:
         return video
     if kind == "noise":
         return (video + amount * torch.randn(video.shape, generator=generator)).clamp(-1, 1)
     frames = video[0].transpose(0, 1)  # (T, 3, S, S)
-    size = 2 * int(3 * amount + 0.5) + 1  # the kernel covers +-3 sigma
+    size = min(2 * int(3 * amount + 0.5) + 1, 2 * (frames.shape[-1] // 2) - 1)  # +-3 sigma, within the frame
     return TF.gaussian_blur(frames, [size, size], [amount, amount]).transpose(0, 1)[None]
 
 
@@ -205,7 +211,7 @@ def main() -> None:
               "command": " ".join(["python", *sys.argv]), "guidance_scale": policy.config.guidance_scale,
               "num_inference_steps": policy.config.num_inference_steps, "plans": {}}
     for spec in args.degrade:
-        degrade_plan(torch.zeros(1, 3, 1, 4, 4), spec, torch.Generator())  # a malformed spec fails before any episode
+        parse_degrade(spec)  # a malformed spec fails before any episode
     runs = [(plans, None) for plans in args.plans] + [("oracle", spec) for spec in args.degrade]
     for plans, spec in runs:
         per_set = {}

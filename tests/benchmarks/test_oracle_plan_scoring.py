@@ -105,3 +105,5 @@ def test_degraded_plans_move_away_from_the_oracle_plan_as_the_sigma_grows(oracle
                   for s in (0, 0.1, 0.5, 1.5)]
         assert errors[0] == 0 and errors == sorted(errors) and errors[-1] > 0.05, (kind, errors)
         assert oracle_plans.degrade_plan(video, f"{kind}:0.5", torch.Generator()).shape == video.shape
+    small = torch.zeros(1, 3, 1, 4, 4)  # a kernel wider than the frame is cut to fit
+    assert oracle_plans.degrade_plan(small, "blur:1.5", torch.Generator()).shape == small.shape
