@@ -12,6 +12,7 @@ from bench_scripts import load_benchmark
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+STRIDE = json.loads((SHIPPED / "config.json").read_text())["frame_stride"]  # the shipped plan layout
 # Its no-change plan is aligned at seed 1001 and not at 1000 (the block already sits behind): the counts differ
 TEXT = "move green block behind red block"
 
@@ -70,14 +71,14 @@ def test_a_still_model_scores_like_the_no_change_plan_and_the_oracle_like_its_fr
     assert written["aligned"] == written["reference_aligned"] == 1
     assert [e["seed"] for e in written["episodes"]] == [1000, 1001]
     assert [e["aligned"] for e in written["episodes"]] == [e["static_plan_aligned"] for e in written["episodes"]] == [False, True]
-    expected = oracle_verdicts(TEXT, [1000, 1001], 4, 8)
+    expected = oracle_verdicts(TEXT, [1000, 1001], 4, STRIDE)
     assert [e["oracle_aligned"] for e in written["episodes"]] == expected
     assert written["oracle_aligned"] == sum(expected)
     assert written["per_instruction"] == {TEXT: {k: written[k] for k in ("plans", "aligned", "reference_aligned", "oracle_aligned")}}
     assert written["rates"]["reference"]["successes"] == 1 and written["rates"]["reference"]["n"] == 2
     low, high = written["rates"]["oracle"]["ci95"]
     assert 0 <= low <= written["rates"]["oracle"]["rate"] <= high <= 1
-    assert (written["checkpoint"], written["horizon_frames"], written["frame_stride"]) == ("checkpoints/robodreamer_tabletop_cpu", 4, 8)
+    assert (written["checkpoint"], written["horizon_frames"], written["frame_stride"]) == ("checkpoints/robodreamer_tabletop_cpu", 4, STRIDE)
     assert "--episodes-per-instruction 2" in written["command"]
     assert set(written["episodes"][0]["checks"]) == {"model", "still", "oracle"}
 
@@ -91,8 +92,8 @@ def test_horizon_frames_sets_the_model_and_oracle_horizon_and_split_names_resolv
     monkeypatch.setattr(scoring, "parse_instructions", lambda text: [TEXT])  # one instruction is enough here
     report = scoring.main(["--checkpoint", str(SHIPPED), "--instructions", "test_unseen", "--seed", "1001",
                            "--horizon-frames", "2", "--out", str(tmp_path / "h2.json")])
-    assert still_world_model.frames == [2] and report["horizon_frames"] == 2 and report["horizon_steps"] == 16
-    assert report["oracle_aligned"] == sum(oracle_verdicts(TEXT, [1001], 2, 8))
+    assert still_world_model.frames == [2] and report["horizon_frames"] == 2 and report["horizon_steps"] == 2 * STRIDE
+    assert report["oracle_aligned"] == sum(oracle_verdicts(TEXT, [1001], 2, STRIDE))
 
 
 @pytest.mark.parametrize("flags, message", [
