@@ -66,7 +66,8 @@ def main() -> None:
                 y = [100 * row["successes"] / row["n"] for row in group]
                 err = [[y_ - 100 * row["ci95"][0] for y_, row in zip(y, group)], [100 * row["ci95"][1] - y_ for y_, row in zip(y, group)]]
                 ax.errorbar(x, y, yerr=err, fmt=marker, capsize=3, label=f"{split}: {kind}")
-        ax.set_xlabel("plan error: MSE against the exact oracle plan ([-1, 1] pixels)")
+        ax.set_xscale("symlog", linthresh=1e-3)  # blur errors are two orders of magnitude below noise errors
+        ax.set_xlabel("plan error: MSE against the exact oracle plan ([-1, 1] pixels), symlog")
         ax.set_ylabel("closed-loop success (%)")
         ax.set_ylim(-5, 105)
         ax.legend(fontsize=7)

@@ -4,7 +4,7 @@
 #      for bit); its training log is appended to training_log.txt as the last stage;
 #   2. lerobot-eval on 8 unseen instructions x 2 episodes (the recipe's row-a evaluation) -> eval_info.json;
 #   3. the closed loop on oracle plans, exact and degraded (pixel noise, blur), 8 instructions x 4 episodes per
-#      set, and on the world model's own plans with their error against the oracle's; the tolerance plot.
+#      set; the tolerance plot.
 # Usage: bash benchmarks/recipes/idm_cpu_ship.sh [OUT=outputs/idm]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -34,9 +34,8 @@ $BIN/lerobot-eval --policy.path=$DEST --policy.device=cpu --env.type=robodreamer
 fi
 sed "s#$PWD/##g" "$OUT/eval_unseen/eval_info.json" > "$DEST/eval_info.json"
 $BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint $DEST --plans oracle --episodes-per-instruction 4 \
-  --degrade noise:0.3 noise:0.6 blur:0.7 blur:1.5 --out benchmarks/results/tabletop_oracle_plans_idm_cpu.json &
-$BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint $DEST --plans model --plan-error --episodes-per-instruction 4 \
-  --out benchmarks/results/tabletop_oracle_plans_idm_cpu_model.json
-wait
+  --degrade noise:0.3 noise:0.6 blur:0.7 blur:1.5 --out benchmarks/results/tabletop_oracle_plans_idm_cpu.json
+# The world model's own plans join the plot (--plans model --plan-error into a second report, passed here too) once a
+# world model at this layout ships: the present one imagines a frame every 8 steps (docs/results.md).
 $BIN/python benchmarks/tabletop_plan_tolerance.py benchmarks/results/tabletop_oracle_plans_idm_cpu.json \
-  benchmarks/results/tabletop_oracle_plans_idm_cpu_model.json --plot docs/results/plan_tolerance.png
+  --plot docs/results/plan_tolerance.png
