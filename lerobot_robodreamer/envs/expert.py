@@ -11,8 +11,9 @@ The phase is read from the simulator state at every step (`_sync_carry`, `_sync_
 from the expert's own past actions: whoever moved the gripper last (the expert, a learned policy, random
 actions), the expert continues from where things are. That makes the oracle plans of `oracle.py` the
 continuation a perfect world model would show from any reachable state, and it makes recovery
-demonstrations possible (perturb, then let the expert finish). Only a failed grasp is remembered (the
-gripper rises to the travel height before it descends again) and a push's finished legs.
+demonstrations possible (perturb, then let the expert finish). What is remembered: a failed grasp (the
+gripper rises to the travel height before it descends again), the closing and releasing waits, a push's
+finished legs, and whether a push is under way (it is lost only at PUSH_LOST).
 """
 
 from __future__ import annotations
@@ -235,25 +236,16 @@ class ScriptedExpert:
         env, x = self.env, self._x()
         if env.grasped is not None:  # a policy closed the fingers around a block: let go and rise
             return self._move(np.r_[env.tcp[:2], HOVER_Z], close=False)
-        if self.leg >= len(self.legs) or self.phase == "retreat":
+        if self.leg >= len(self.legs):  # every leg done (`_sync_push` advances them)
             self.phase, self.done = "retreat", True
             return self._retreat(close=True)
-        end = self.legs[self.leg]
         u = self.axes[self.leg]
-        remaining = float(np.dot(end - x[:2], u))
         if self.phase in ("approach", "descend"):
             behind = x[:2] - PUSHER_BACKOFF * u
             return self._over(np.r_[behind, HOVER_Z if self.phase == "approach" else PUSH_Z], close=True)
-        # push: keep the paddle centred behind X on the leg's axis, advance X by at most PUSH_STEP
-        rel = env.tcp[:2] - x[:2]
-        lateral = abs(float(rel[0] * u[1] - rel[1] * u[0]))
-        if remaining <= PUSH_DONE_TOL:
-            self.leg += 1
-            self.phase = "approach"
-            return self._move(np.r_[env.tcp[:2] - 0.01 * u, env.tcp[2]], close=True)
-        if lateral > PUSH_LOST or float(np.dot(rel, u)) > 0:
-            self._retry()
-            return self._move(np.r_[env.tcp[:2], HOVER_Z], close=True)
+        # push (`_sync_push` keeps this phase only on the push line): keep the paddle centred behind X on the
+        # leg's axis, advance X by at most PUSH_STEP
+        remaining = float(np.dot(self.legs[self.leg] - x[:2], u))
         return self._move(np.r_[x[:2] + u * (min(remaining, PUSH_STEP) - PUSH_CONTACT), PUSH_Z], close=True)
 
 
