@@ -107,7 +107,7 @@ def paired_noise(world_model, clips: dict, seed: int) -> tuple[torch.Tensor, tor
     """The noise ``(n, C, T, H, W)`` and diffusion steps ``(n,)`` every condition of a probe is scored with;
     one function, so that the instruction and goal probes of one seed pair clip by clip."""
     g = torch.Generator().manual_seed(seed)
-    noise = torch.randn(clips["future"].shape, generator=g)
+    noise = torch.randn(world_model.diffused_shape(clips["future"].shape), generator=g)
     return noise, torch.randint(0, world_model.scheduler.config.num_train_timesteps, (len(clips["texts"]),), generator=g)
 
 

@@ -17,6 +17,10 @@ Plans are videos ``(B, C, T, H, W)`` in [-1, 1] of the T frames after the curren
 `diffuse_residual`, the network diffuses ``(future - reference) / 2``: the reference is the current frame,
 or, for a super-resolution stage of the cascade, the upsampled low-resolution plan it refines.
 Goal inputs are ``{modality: (B, 3, H, W)}`` in [-1, 1] (`image_conditioning`).
+
+With an `autoencoder` (a latent world model, not in the paper), every method still takes and returns frames;
+inside, the frames are encoded to the frozen autoencoder's standardised latents, the U-Net diffuses those,
+and `sample` decodes the plan back to frames.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from torch.func import functional_call
 from lerobot_robodreamer.conditioning import Condition, ConditionSampling, GoalRef, average_by_group, encode_condition_table
 from lerobot_robodreamer.diffusion import VideoSampler, make_scheduler, min_snr_weight, training_target
 from lerobot_robodreamer.ema import ExponentialMovingAverage
+from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
 from lerobot_robodreamer.guidance import compose_predictions
 from lerobot_robodreamer.video_unet import VideoUNet, VideoUNetConfig
 
@@ -60,6 +65,8 @@ class VideoWorldModel(nn.Module):
     low_res_noise_aug_max / low_res_noise_aug_sample: a super-resolution stage's augmentation of its
         low-resolution input, as a fraction of the diffusion schedule (uniform in [0, max] in training,
         fixed at sampling; Imagen's conditioning augmentation).
+    autoencoder: a frozen `FrameAutoencoder` whose latents the U-Net diffuses (its ``in_channels`` are then the
+        latent channels); None diffuses pixels, as the paper does.
     """
 
     def __init__(
@@ -81,6 +88,7 @@ class VideoWorldModel(nn.Module):
         goal_only_prob: float = 0.2,
         low_res_noise_aug_max: float = 0.25,
         low_res_noise_aug_sample: float = 0.1,
+        autoencoder: FrameAutoencoder | None = None,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -102,6 +110,31 @@ class VideoWorldModel(nn.Module):
         self.scheduler = make_scheduler(num_train_timesteps, prediction_type)
         self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
+        if autoencoder is not None:
+            if self.is_super_resolution or self.goal_channels:
+                raise ValueError("A latent world model (autoencoder) supports neither cascade stages nor goal channels.")
+            if unet_config.in_channels != autoencoder.vae.config.latent_channels:
+                raise ValueError(f"The U-Net's in_channels ({unet_config.in_channels}) must be the autoencoder's latent "
+                                 f"channels ({autoencoder.vae.config.latent_channels}).")
+            self.autoencoder = autoencoder  # registered only when used: pixel models keep their state dict
+
+    @property
+    def is_latent(self) -> bool:
+        return hasattr(self, "autoencoder")
+
+    def diffused_shape(self, video_shape: tuple[int, ...]) -> tuple[int, ...]:
+        """The shape the U-Net diffuses for a plan video of ``(B, C, T, H, W)``: the same, or its latents'."""
+        if not self.is_latent:
+            return tuple(video_shape)
+        b, _, t, h, w = video_shape
+        f = self.autoencoder.downsampling
+        return (b, self.autoencoder.vae.config.latent_channels, t, h // f, w // f)
+
+    def _encode(self, future: Tensor, first_frame: Tensor) -> tuple[Tensor, Tensor]:
+        """Frames -> what the U-Net diffuses: the same frames, or a latent model's latents."""
+        if not self.is_latent:
+            return future, first_frame
+        return self.autoencoder.encode_video(future), self.autoencoder.encode(first_frame)
 
     # ---- conditions -------------------------------------------------------------------------------------
     def conditions_for(self, instruction: str, components: list[str]) -> list[str]:
@@ -160,10 +193,9 @@ class VideoWorldModel(nn.Module):
         return (future - reference) / 2
 
     def from_target(self, x0: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
-        if not self.diffuse_residual:
-            return x0.clamp(-1, 1)
         reference = low_res if low_res is not None else first_frame[:, :, None]
-        return (reference + 2 * x0).clamp(-1, 1)
+        out = reference + 2 * x0 if self.diffuse_residual else x0
+        return out if self.is_latent else out.clamp(-1, 1)  # latents are standardised, not in [-1, 1]
 
     def _low_res_context(self, low_res: Tensor | None, level: float | None, generator: torch.Generator | None) -> tuple[Tensor, ...]:
         """A super-resolution stage's extra network inputs: the noise-augmented low-res plan and its level."""
@@ -195,6 +227,7 @@ class VideoWorldModel(nn.Module):
         """
         rng = rng or random.Random(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
         b, device = future.shape[0], future.device
+        future, first_frame = self._encode(future, first_frame)
         x0 = self.to_target(future, first_frame, low_res)
         noise = torch.randn(x0.shape, generator=generator, device=device)
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (b,), generator=generator, device=device)
@@ -238,7 +271,7 @@ class VideoWorldModel(nn.Module):
         """Per-sample squared error ``(B,)`` of the composed prediction of the diffusion target (v), unweighted.
 
         The training objective's error for given conditions (a list per sample, averaged as in training),
-        noise ``(B, C, T, H, W)`` and diffusion steps ``(B,)``: with the same noise and steps, two condition
+        noise of shape ``diffused_shape(future.shape)`` and diffusion steps ``(B,)``: with the same noise and steps, two condition
         sets can be compared per sample, e.g. the true instruction against a counterfactual one
         (`benchmarks/tabletop_grounding_probe.py`). Reads the EMA weights by default, as sampling does.
         ``guidance_scale`` w != 1 scores the guided prediction ``null + w * (composed - null)`` instead,
@@ -246,6 +279,7 @@ class VideoWorldModel(nn.Module):
         """
         if self.is_super_resolution:
             raise ValueError("denoising_error is defined for a base world model, not a super-resolution stage.")
+        future, first_frame = self._encode(future, first_frame)
         x0 = self.to_target(future, first_frame)
         noisy = self.scheduler.add_noise(x0, noise, timesteps)
         pred = self._composed_prediction(noisy, timesteps, first_frame, conditions, goals, (), use_ema=use_ema)
@@ -280,6 +314,8 @@ class VideoWorldModel(nn.Module):
         use_language=False composes the goal components only; low_res: a super-resolution stage's input.
         """
         modalities = tuple(m for m in self.goal_modalities if goals is not None and m in goals)
+        if self.is_latent:  # noise, when given, is in the latent shape: `diffused_shape`
+            first_frame = self.autoencoder.encode(first_frame)
         conditions = self.sampling_conditions(instructions, components, modalities, use_language)
         tokens, token_mask = self.encode_conditions(conditions, use_ema=use_ema, goals=goals)  # (B, S, L, D)
         n = tokens.shape[1] - 1
@@ -296,7 +332,10 @@ class VideoWorldModel(nn.Module):
             shape=(first_frame.shape[0], c, num_frames, h, w), generator=generator, noise=noise, batched=batched,
             context=context, slot_inputs=None if goal_image is None else {"goal_image": goal_image},
         )
-        return self.from_target(x0, first_frame, low_res)
+        plan = self.from_target(x0, first_frame, low_res)
+        if self.is_latent:
+            plan = self.autoencoder.decode_video(plan)
+        return plan
 
     @torch.no_grad()
     def update_ema(self) -> None:

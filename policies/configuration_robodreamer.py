@@ -83,6 +83,16 @@ class RoboDreamerConfig(PreTrainedConfig):
     norm_groups: int = 8
     temporal_attention: bool = False  # paper appendix: last encoder and first decoder block
 
+    # Latent world model (lerobot_robodreamer.frame_autoencoder; not in the paper, which diffuses pixels): the
+    # U-Net diffuses the latents of a small frozen AutoencoderKL trained beforehand on the dataset's frames
+    # (`robodreamer-train-autoencoder`), e.g. 4 x 8 x 8 numbers per 32 x 32 frame; plans are decoded to frames for
+    # the inverse dynamics. The autoencoder's weights are part of the checkpoint: `autoencoder_path` is read when a
+    # policy is built for training and may be absent afterwards (null in a shipped config).
+    latent_world_model: bool = False
+    autoencoder_path: str | None = None  # the `robodreamer-train-autoencoder --output` directory
+    autoencoder_channels: tuple[int, ...] = (32, 64, 64)  # its block widths; 2 ** (len - 1) = the downsampling
+    autoencoder_latent_channels: int = 4
+
     # Text conditioning (lerobot_robodreamer.text_encoding)
     text_encoder: str = "hashed"  # "hashed" (trains from scratch, offline) or "pretrained" (frozen HF encoder)
     text_encoder_path: str | None = None  # local directory or Hub id for text_encoder="pretrained"
@@ -204,7 +214,9 @@ class RoboDreamerConfig(PreTrainedConfig):
                 f"attention_levels needs one flag per U-Net level. Got {self.attention_levels=} and {self.unet_channels=}."
             )
         downsampling = 2 ** (len(self.unet_channels) - 1)
-        if self.image_size % downsampling:
+        if self.latent_world_model:
+            self._validate_latent_fields(downsampling)
+        elif self.image_size % downsampling:
             raise ValueError(
                 f"image_size must be divisible by 2 ** (len(unet_channels) - 1) = {downsampling}. "
                 f"Got {self.image_size=} and {self.unet_channels=}."
@@ -226,6 +238,27 @@ class RoboDreamerConfig(PreTrainedConfig):
         if self.prediction_type not in ("v_prediction", "epsilon", "sample"):
             raise ValueError(f"prediction_type must be v_prediction, epsilon or sample. Got {self.prediction_type=}.")
         self._validate_paper_extensions()
+
+    @property
+    def latent_size(self) -> int:
+        """The side of the latents a latent world model diffuses (image_size for a pixel one)."""
+        if not self.latent_world_model:
+            return self.image_size
+        return self.image_size // 2 ** (len(self.autoencoder_channels) - 1)
+
+    def _validate_latent_fields(self, unet_downsampling: int) -> None:
+        self.autoencoder_channels = tuple(self.autoencoder_channels)
+        ae_down = 2 ** (len(self.autoencoder_channels) - 1)
+        if self.image_size % ae_down or (self.image_size // ae_down) % unet_downsampling:
+            raise ValueError(
+                f"A latent world model needs image_size divisible by the autoencoder's downsampling {ae_down} "
+                f"(autoencoder_channels={self.autoencoder_channels}), and the latent side by the U-Net's "
+                f"{unet_downsampling}. Got {self.image_size=}, {self.unet_channels=}."
+            )
+        if self.autoencoder_latent_channels < 1:
+            raise ValueError(f"autoencoder_latent_channels must be >= 1. Got {self.autoencoder_latent_channels}.")
+        if self.goal_image_channels or self.cascade_resolutions:
+            raise ValueError("latent_world_model=true supports neither goal_image_channels nor cascade_resolutions.")
 
     def _validate_paper_extensions(self) -> None:
         self.goal_modalities = _str_tuple(self.goal_modalities)

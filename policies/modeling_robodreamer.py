@@ -35,6 +35,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_robodreamer.cascade import check_stage_chain, low_res_condition, refine_plan
+from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
 from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encoder, sketch_to_encoder_input
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
 from lerobot_robodreamer.perceiver import PerceiverResampler
@@ -286,8 +287,12 @@ class RoboDreamerPolicy(PreTrainedPolicy):
 
 def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
     """All the networks of a RoboDreamer policy, from its config."""
+    autoencoder = None
+    if config.latent_world_model:
+        autoencoder = FrameAutoencoder(config.autoencoder_channels, config.autoencoder_latent_channels,
+                                       config.image_size, config.autoencoder_path)
     unet_config = VideoUNetConfig(
-        in_channels=3,
+        in_channels=config.autoencoder_latent_channels if autoencoder is not None else 3,
         channels=tuple(config.unet_channels),
         attention_levels=tuple(config.attention_levels),
         res_blocks_per_level=config.res_blocks_per_level,
@@ -330,6 +335,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         goal_only_prob=config.goal_only_prob,
         low_res_noise_aug_max=config.low_res_noise_aug_max,
         low_res_noise_aug_sample=config.low_res_noise_aug_sample,
+        autoencoder=autoencoder,
     )
     inverse_dynamics = InverseDynamicsModel(
         state_dim=config.robot_state_feature.shape[0],

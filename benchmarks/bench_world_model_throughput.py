@@ -1,0 +1,117 @@
+"""World-model training throughput: clips per second of the CPU recipe's pixel U-Net against the latent one.
+
+A clip is one training window: the current frame and its plan frames. Every variant trains the world model
+alone (``train_parts=[world_model]``: forward, backward, AdamW, EMA) at batch ``--batch-size``, in one process,
+the variants' steps interleaved so that load drifts hit all alike. Measured, never asserted:
+
+- ``pixel_recipe``: what the CPU recipe trained until now (benchmarks/recipes/cpu.json, row "robodreamer"):
+  32 px, 4 plan frames every 8 steps, goal-image and goal-sketch components;
+- ``pixel_language``: the same network, language components only;
+- ``pixel_new_layout``: language only, at the layout the decoder needs (8 plan frames every 4 steps);
+- ``latent`` (not in the paper): the new layout diffused as 4 x 8 x 8 latents of a frozen `AutoencoderKL`,
+  with its encoder's memo warm (the steady state of a run: each dataset frame is encoded once, then read back);
+- ``latent_cold``: the same with the memo cleared before every step (every frame encoded: a run's first epoch).
+
+Timings do not depend on the weights, so the autoencoder is untrained here. The result JSON records the CPU,
+the threads, the per-step times and each variant's clips/s relative to ``pixel_recipe``.
+
+Run: ``.venv/bin/python benchmarks/bench_world_model_throughput.py [--threads 1] [--repeats 5]
+[--output benchmarks/results/world_model_throughput.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+from lerobot.utils.constants import OBS_STATE
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_policy import CAMERA, make_policy, make_train_step, timed_interleaved  # noqa: E402
+
+PIXEL_RECIPE = dict(image_size=32, plan_frames=4, frame_stride=8, replan_every=4, idm_backbone="small_cnn",
+                    train_parts=("world_model",))
+NEW_LAYOUT = dict(PIXEL_RECIPE, plan_frames=8, frame_stride=4)
+LATENT = dict(NEW_LAYOUT, latent_world_model=True, unet_channels=(64, 128), attention_levels=(True, True))
+VARIANTS = {
+    "pixel_recipe": dict(PIXEL_RECIPE, goal_modalities=("goal_image", "goal_sketch"), goal_token_norm=False),
+    "pixel_language": PIXEL_RECIPE,
+    "pixel_new_layout": NEW_LAYOUT,
+    "latent": LATENT,
+    "latent_cold": LATENT,
+}
+
+
+def build_step(name: str, batch_size: int):
+    policy = make_policy(**VARIANTS[name])
+    wm = policy.planner.world_model
+    if wm.is_latent:
+        wm.autoencoder.is_trained.fill_(True)  # timing only: the weights do not matter
+    step = make_train_step(policy, batch_size)
+    if policy.config.goal_from_last_frame:  # the episode's last frame rides along as one more frame
+        batch = step.batch
+        for key in (CAMERA, OBS_STATE):
+            batch[key] = torch.cat([batch[key], batch[key][:, -1:]], dim=1)
+    if name == "latent_cold":
+        def cold(seed: int) -> None:
+            wm.autoencoder._cache.clear()
+            step(seed)
+        return policy, cold
+    return policy, step
+
+
+def cpu_model() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+        return next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
+    except (OSError, subprocess.CalledProcessError, StopIteration):
+        return platform.processor()
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {list(VARIANTS)}")
+    p.add_argument("--output", default="benchmarks/results/world_model_throughput.json")
+    args = p.parse_args(argv)
+    names = [v for v in args.variants.split(",") if v]
+    unknown = [v for v in names if v not in VARIANTS]
+    if unknown:
+        p.error(f"unknown variants {unknown}; choose from {list(VARIANTS)}")
+    torch.set_num_threads(args.threads)
+    built = {name: build_step(name, args.batch_size) for name in names}
+    times = timed_interleaved({name: step for name, (_, step) in built.items()}, args.repeats, warmup=1)
+    result = {"cpu": cpu_model(), "threads": args.threads, "batch_size": args.batch_size, "repeats": args.repeats,
+              "variants": {}}
+    for name, (policy, _) in built.items():
+        cfg = policy.config
+        median = statistics.median(times[name])
+        result["variants"][name] = {
+            "config": {k: list(v) if isinstance(v, tuple) else v for k, v in VARIANTS[name].items()},
+            "unet_parameters": sum(p.numel() for p in policy.planner.world_model.denoiser.unet.parameters()),
+            "frames_per_clip": cfg.plan_frames + 1,
+            "step_s_median": median, "clips_per_s": args.batch_size / median, "step_s": times[name],
+        }
+    if "pixel_recipe" in result["variants"]:
+        base = result["variants"]["pixel_recipe"]["clips_per_s"]
+        for v in result["variants"].values():
+            v["clips_per_s_vs_pixel_recipe"] = v["clips_per_s"] / base
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    for name, v in result["variants"].items():
+        print(f"{name:18s} {v['step_s_median']:.3f} s/step  {v['clips_per_s']:.1f} clips/s  "
+              f"x{v.get('clips_per_s_vs_pixel_recipe', float('nan')):.2f}  unet {v['unet_parameters'] / 1e6:.2f} M")
+    return result
+
+
+if __name__ == "__main__":
+    main()

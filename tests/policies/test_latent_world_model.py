@@ -1,0 +1,62 @@
+"""A latent world model through LeRobot's CLI: autoencoder, lerobot-train, a checkpoint that stands alone."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from lerobot_policy_robodreamer import RoboDreamerConfig
+
+LATENT_FLAGS = ["--policy.latent_world_model=true", "--policy.autoencoder_channels=[8,16]",
+                "--policy.autoencoder_latent_channels=4"]
+
+
+def config(**kw) -> RoboDreamerConfig:
+    return RoboDreamerConfig(
+        device="cpu",
+        input_features={"observation.image": PolicyFeature(FeatureType.VISUAL, (3, 32, 32)),
+                        "observation.state": PolicyFeature(FeatureType.STATE, (4,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))}, **kw)
+
+
+def test_latent_fields_are_checked():
+    assert config(latent_world_model=True, autoencoder_channels=(32, 64, 64)).latent_size == 8
+    assert config().latent_size == 32
+    with pytest.raises(ValueError, match="latent side"):
+        config(latent_world_model=True, autoencoder_channels=(8, 16, 16, 16), unet_channels=(8, 16, 32, 64),
+               attention_levels=(False,) * 4, norm_groups=4, attention_heads=4)
+    with pytest.raises(ValueError, match="cascade_resolutions"):
+        config(latent_world_model=True, cascade_resolutions=(32, 64))
+
+
+@pytest.mark.slow
+def test_lerobot_train_a_latent_world_model_whose_checkpoint_needs_no_autoencoder_dir(
+        synthetic_dataset, run_lerobot_train, tmp_path):
+    from lerobot.policies.factory import make_pre_post_processors
+    from lerobot.utils.constants import OBS_STATE
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+    from lerobot_robodreamer.autoencoder_training import main as train_autoencoder
+
+    ae_dir = tmp_path / "autoencoder"
+    train_autoencoder(["--dataset.root", str(synthetic_dataset), "--dataset.repo_id", "local/synthetic",
+                       "--output", str(ae_dir), "--channels", "8,16", "--steps", "5", "--batch-size", "4",
+                       "--frames", "40"])
+    proc = run_lerobot_train(synthetic_dataset, tmp_path / "run", *LATENT_FLAGS, f"--policy.autoencoder_path={ae_dir}")
+    assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-4000:])
+    assert "diffusion_loss" in proc.stdout + proc.stderr
+    ckpt = tmp_path / "run" / "checkpoints" / "000003" / "pretrained_model"
+    shutil.rmtree(ae_dir)  # the checkpoint holds the autoencoder: its directory may be gone
+
+    policy = RoboDreamerPolicy.from_pretrained(ckpt)
+    ae = policy.planner.world_model.autoencoder
+    assert bool(ae.is_trained) and ae.latent_std.ne(1).any()  # weights and statistics came from the checkpoint
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
+    policy.config.save_predicted_video = True
+    obs = {"observation.image": torch.rand(1, 3, 32, 32), OBS_STATE: torch.rand(1, 4), "task": ["pick red block"]}
+    action = post(policy.select_action(pre(obs)))
+    assert action.shape == (1, 4) and torch.isfinite(action).all()
+    assert policy.last_predicted_latents.shape == (1, 3, policy.config.plan_frames, 32, 32)  # decoded frames
