@@ -41,6 +41,9 @@ def load_frames(root: str, repo_id: str, camera_key: str | None, count: int, siz
 
     The held-out frames come from the last `held_out_fraction` of the episodes, none of which is trained on.
     """
+    from lerobot_robodreamer.video_backend import shorten_torchcodec_warning
+
+    shorten_torchcodec_warning()  # before LeRobot's dataset module probes the video backends
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_robodreamer.planner import prepare_frames

@@ -172,13 +172,14 @@ class RoboDreamerPolicy(PreTrainedPolicy):
 
     @classmethod
     def _load_as_safetensor(cls, model: "RoboDreamerPolicy", model_file: str, map_location: str, strict: bool):
-        """LeRobot's loading, except for an inverse-dynamics stage at a new plan layout.
+        """LeRobot's loading, except for a stage that changes the architecture of a part it trains.
 
-        The IDM reads `frame_stride` actions per frame pair, so its head's shape follows the layout. A stage
-        ``--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics] --policy.frame_stride=4`` keeps the
-        checkpoint's world model and the IDM's tensors that still fit (its backbone); those of another shape (the
-        action head's last layer) start from their initialisation, with a warning naming them. Any other shape
-        mismatch is an error naming the tensors.
+        ``--policy.path=<checkpoint> --policy.train_parts=[<part>]`` with overrides that change that part's shapes:
+        - the inverse dynamics at a new plan layout (``--policy.frame_stride=4``: its action head's last layer);
+        - a new world model (e.g. ``--policy.latent_world_model=true``), keeping the checkpoint's inverse dynamics.
+        The checkpoint's tensors that fit are loaded; those of another shape start from their initialisation,
+        with a warning naming them. A shape mismatch in a part the stage does not train is an error naming the
+        tensors. Tensors the checkpoint lacks (a new autoencoder) keep what the config built.
         """
         from safetensors import safe_open
         from safetensors.torch import load_file
@@ -189,19 +190,21 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         mismatched = sorted(k for k, shape in stored.items() if k in expected and shape != tuple(expected[k].shape))
         if not mismatched:
             return super()._load_as_safetensor(model, model_file, map_location, strict)
-        idm_only = all(k.startswith("planner.inverse_dynamics.") for k in mismatched)
-        if not (idm_only and "inverse_dynamics" in model.config.train_parts):
+        trained = tuple(f"planner.{part}." for part in model.config.train_parts)
+        frozen = [k for k in mismatched if not k.startswith(trained)]
+        if frozen:
             raise ValueError(
                 f"{model_file} holds tensors of other shapes than this config builds: "
-                + ", ".join(f"{k} {stored[k]} vs {tuple(expected[k].shape)}" for k in mismatched[:4])
-                + ("" if idm_only else ". Only the inverse dynamics may change shape (a new frame_stride), and only "
-                   "in a stage that trains it (--policy.train_parts=[inverse_dynamics]).")
+                + ", ".join(f"{k} {stored[k]} vs {tuple(expected[k].shape)}" for k in frozen[:4])
+                + f". Only a part this stage trains may change shape (train_parts={list(model.config.train_parts)}), "
+                "e.g. --policy.train_parts=[inverse_dynamics] with a new frame_stride."
             )
-        state = {k: v for k, v in load_file(model_file, device="cpu").items() if k not in mismatched}
+        state = {k: v for k, v in load_file(model_file, device="cpu").items() if k not in mismatched and k in expected}
         model.load_state_dict(state, strict=False)
         logging.getLogger(__name__).warning(
-            "The checkpoint's inverse dynamics has another layout (frame_stride=%d now): these tensors start from "
-            "their initialisation, the rest from the checkpoint: %s", model.config.frame_stride, ", ".join(mismatched))
+            "The checkpoint's %s has another architecture: %d tensors start from their initialisation, the rest from "
+            "the checkpoint: %s", " and ".join(sorted({k.split(".")[1] for k in mismatched})), len(mismatched),
+            ", ".join(mismatched[:8]) + (" ..." if len(mismatched) > 8 else ""))
         return model
 
     # ---- input checks -----------------------------------------------------------------------------------

@@ -60,3 +60,27 @@ def test_lerobot_train_a_latent_world_model_whose_checkpoint_needs_no_autoencode
     action = post(policy.select_action(pre(obs)))
     assert action.shape == (1, 4) and torch.isfinite(action).all()
     assert policy.last_predicted_latents.shape == (1, 3, policy.config.plan_frames, 32, 32)  # decoded frames
+
+
+def test_a_world_model_stage_may_change_the_world_model_and_keeps_the_inverse_dynamics(synthetic_dataset, tmp_path):
+    """`--policy.path=<pixel checkpoint> --policy.train_parts=[world_model] --policy.latent_world_model=true`: the
+    checkpoint's inverse dynamics is kept, the new world model starts fresh; the same in an IDM-only stage fails."""
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+    from lerobot_robodreamer.autoencoder_training import main as train_autoencoder
+
+    ae_dir = tmp_path / "autoencoder"
+    train_autoencoder(["--dataset.root", str(synthetic_dataset), "--dataset.repo_id", "local/synthetic",
+                       "--output", str(ae_dir), "--channels", "8,16", "--steps", "2", "--batch-size", "4",
+                       "--frames", "40"])
+    small = dict(unet_channels=(8, 16), attention_levels=(False, True), norm_groups=4, idm_backbone="small_cnn")
+    pixel = RoboDreamerPolicy(config(**small))
+    pixel.save_pretrained(tmp_path / "pixel")
+    latent = dict(small, latent_world_model=True, autoencoder_channels=(8, 16), autoencoder_path=str(ae_dir))
+
+    stage = RoboDreamerPolicy.from_pretrained(tmp_path / "pixel", config=config(**latent, train_parts=("world_model",)))
+    before, after = pixel.state_dict(), stage.state_dict()
+    idm = [k for k in before if k.startswith("planner.inverse_dynamics.")]
+    assert idm and all(torch.equal(before[k], after[k]) for k in idm)
+    assert bool(stage.planner.world_model.autoencoder.is_trained)  # from autoencoder_path, absent in the checkpoint
+    with pytest.raises(ValueError, match="Only a part this stage trains may change shape"):
+        RoboDreamerPolicy.from_pretrained(tmp_path / "pixel", config=config(**latent, train_parts=("inverse_dynamics",)))

@@ -65,7 +65,7 @@ def test_a_second_stage_trains_only_the_inverse_dynamics_of_a_checkpoint(trained
     proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=900)
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-4000:])
     assert "idm_loss" in proc.stdout + proc.stderr and "diffusion_loss" not in proc.stdout + proc.stderr
-    assert ("inverse dynamics has another layout" in proc.stdout + proc.stderr) == bool(layout)
+    assert ("inverse_dynamics has another architecture" in proc.stdout + proc.stderr) == bool(layout)
     before = load_file(trained_checkpoint / "model.safetensors")
     after = load_file(out / "checkpoints" / "000003" / "pretrained_model" / "model.safetensors")
     assert set(before) == set(after)

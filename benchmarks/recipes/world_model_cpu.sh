@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# The latent world model of the CPU recipe (issue 18; the latent space is not in the paper), on one core:
+#   1. the demonstrations of benchmarks/recipes/idm_cpu.sh (2,000 episodes), unless DATA already holds them;
+#   2. the frozen frame autoencoder (robodreamer-train-autoencoder: 32 px frames -> 4 x 8 x 8 latents), unless AE
+#      already holds one;
+#   3. lerobot-train of the world model alone from the shipped checkpoint: the world model is replaced by a latent
+#      one at the decoder's plan layout (8 frames every 4 steps), language components only; the checkpoint's
+#      inverse dynamics (and its text encoder, whose shapes still fit) are kept. A checkpoint every SAVE steps,
+#      for the learning curve (benchmarks/world_model_curve.py).
+# Usage: bash benchmarks/recipes/world_model_cpu.sh OUT STEPS [COMPOSITION=compositional] [SEED=0] [SAVE=STEPS]
+#   COMPOSITION=monolithic trains the paper's baseline: the same network conditioned on the whole sentence.
+# Environment: DATA (default outputs/idm/data), AE (default outputs/latent/ae).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+OUT=${1:?usage: world_model_cpu.sh OUT STEPS [COMPOSITION] [SEED] [SAVE]}
+STEPS=${2:?usage: world_model_cpu.sh OUT STEPS [COMPOSITION] [SEED] [SAVE]}
+COMPOSITION=${3:-compositional}
+SEED=${4:-0}
+SAVE=${5:-$STEPS}
+DATA=${DATA:-outputs/idm/data}
+AE=${AE:-outputs/latent/ae}
+BIN=.venv/bin
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
+mkdir -p "$OUT"
+if [ ! -f "$DATA/meta/info.json" ]; then
+  $BIN/robodreamer-make-demos --split train --episodes 2000 --seed 0 --no-video --image-size 64 \
+    --perturb-steps 8 --perturb-fraction 0.5 --output "$DATA"
+fi
+if [ ! -f "$AE/latent_stats.json" ]; then
+  $BIN/robodreamer-train-autoencoder --dataset.root "$DATA" --output "$AE" --image-size 32 --channels 32,64,64 \
+    --latent-channels 4 --steps 1200 --batch-size 32 --frames 20000 --seed 0 2>&1 | tee "$OUT/autoencoder.log"
+fi
+$BIN/lerobot-train --policy.path=checkpoints/robodreamer_tabletop_cpu --policy.train_parts=[world_model] \
+  --policy.latent_world_model=true --policy.autoencoder_path="$AE" --policy.autoencoder_channels=[32,64,64] \
+  --policy.autoencoder_latent_channels=4 --policy.unet_channels=[32,64] --policy.attention_levels=[false,true] \
+  --policy.plan_frames=8 --policy.frame_stride=4 --policy.replan_every=4 \
+  --policy.goal_modalities=[] --policy.plan_with=[language] --policy.composition="$COMPOSITION" \
+  --policy.scheduler_warmup_steps=100 \
+  --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$DATA" --dataset.video_backend=pyav \
+  --policy.device=cpu --num_workers=1 --log_freq=50 --wandb.enable=false --policy.push_to_hub=false \
+  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" 2>&1 | tee "$OUT/train.log"
