@@ -38,7 +38,7 @@ from bench_policy import CAMERA, make_policy, make_train_step, timed_interleaved
 PIXEL_RECIPE = dict(image_size=32, plan_frames=4, frame_stride=8, replan_every=4, idm_backbone="small_cnn",
                     train_parts=("world_model",))
 NEW_LAYOUT = dict(PIXEL_RECIPE, plan_frames=8, frame_stride=4)
-LATENT = dict(NEW_LAYOUT, latent_world_model=True, unet_channels=(64, 128), attention_levels=(True, True))
+LATENT = dict(NEW_LAYOUT, latent_world_model=True, unet_channels=(32, 64), attention_levels=(True, True))
 VARIANTS = {
     "pixel_recipe": dict(PIXEL_RECIPE, goal_modalities=("goal_image", "goal_sketch"), goal_token_norm=False),
     "pixel_language": PIXEL_RECIPE,
@@ -48,8 +48,11 @@ VARIANTS = {
 }
 
 
-def build_step(name: str, batch_size: int):
-    policy = make_policy(**VARIANTS[name])
+def build_step(name: str, batch_size: int, latent_unet: tuple[int, ...] | None = None):
+    overrides = dict(VARIANTS[name])
+    if latent_unet and overrides.get("latent_world_model"):
+        overrides.update(unet_channels=latent_unet, attention_levels=(True,) * len(latent_unet))
+    policy = make_policy(**overrides)
     wm = policy.planner.world_model
     if wm.is_latent:
         wm.autoencoder.is_trained.fill_(True)  # timing only: the weights do not matter
@@ -80,6 +83,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {list(VARIANTS)}")
+    p.add_argument("--latent-unet-channels", type=lambda v: tuple(int(c) for c in v.split(",")), default=None,
+                   help=f"the latent variants' U-Net widths (default {LATENT['unet_channels']}), attention at every level")
     p.add_argument("--output", default="benchmarks/results/world_model_throughput.json")
     args = p.parse_args(argv)
     names = [v for v in args.variants.split(",") if v]
@@ -87,7 +92,7 @@ def main(argv: list[str] | None = None) -> dict:
     if unknown:
         p.error(f"unknown variants {unknown}; choose from {list(VARIANTS)}")
     torch.set_num_threads(args.threads)
-    built = {name: build_step(name, args.batch_size) for name in names}
+    built = {name: build_step(name, args.batch_size, args.latent_unet_channels) for name in names}
     times = timed_interleaved({name: step for name, (_, step) in built.items()}, args.repeats, warmup=1)
     result = {"cpu": cpu_model(), "threads": args.threads, "batch_size": args.batch_size, "repeats": args.repeats,
               "variants": {}}
@@ -95,7 +100,7 @@ def main(argv: list[str] | None = None) -> dict:
         cfg = policy.config
         median = statistics.median(times[name])
         result["variants"][name] = {
-            "config": {k: list(v) if isinstance(v, tuple) else v for k, v in VARIANTS[name].items()},
+            "config": {k: list(getattr(cfg, k)) if isinstance(v, tuple) else getattr(cfg, k) for k, v in VARIANTS[name].items()},
             "unet_parameters": sum(p.numel() for p in policy.planner.world_model.denoiser.unet.parameters()),
             "frames_per_clip": cfg.plan_frames + 1,
             "step_s_median": median, "clips_per_s": args.batch_size / median, "step_s": times[name],
