@@ -38,7 +38,7 @@ from bench_policy import CAMERA, make_policy, make_train_step, timed_interleaved
 PIXEL_RECIPE = dict(image_size=32, plan_frames=4, frame_stride=8, replan_every=4, idm_backbone="small_cnn",
                     train_parts=("world_model",))
 NEW_LAYOUT = dict(PIXEL_RECIPE, plan_frames=8, frame_stride=4)
-LATENT = dict(NEW_LAYOUT, latent_world_model=True, unet_channels=(32, 64), attention_levels=(True, True))
+LATENT = dict(NEW_LAYOUT, latent_world_model=True, unet_channels=(32, 64), attention_levels=(False, True))  # world_model_cpu.sh
 VARIANTS = {
     "pixel_recipe": dict(PIXEL_RECIPE, goal_modalities=("goal_image", "goal_sketch"), goal_token_norm=False),
     "pixel_language": PIXEL_RECIPE,
@@ -51,7 +51,7 @@ VARIANTS = {
 def build_step(name: str, batch_size: int, latent_unet: tuple[int, ...] | None = None):
     overrides = dict(VARIANTS[name])
     if latent_unet and overrides.get("latent_world_model"):
-        overrides.update(unet_channels=latent_unet, attention_levels=(True,) * len(latent_unet))
+        overrides.update(unet_channels=latent_unet, attention_levels=(False,) * (len(latent_unet) - 1) + (True,))
     policy = make_policy(**overrides)
     wm = policy.planner.world_model
     if wm.is_latent:
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {list(VARIANTS)}")
     p.add_argument("--latent-unet-channels", type=lambda v: tuple(int(c) for c in v.split(",")), default=None,
-                   help=f"the latent variants' U-Net widths (default {LATENT['unet_channels']}), attention at every level")
+                   help=f"the latent variants' U-Net widths (default {LATENT['unet_channels']}), attention at the coarsest level")
     p.add_argument("--output", default="benchmarks/results/world_model_throughput.json")
     args = p.parse_args(argv)
     names = [v for v in args.variants.split(",") if v]

@@ -50,23 +50,31 @@ def oracle_video(frames: np.ndarray, size: int) -> torch.Tensor:
 
 
 def parse_degrade(spec: str) -> tuple[str, float]:
-    """``noise:SIGMA`` or ``blur:SIGMA`` -> (kind, sigma); anything else is a ValueError naming the spec."""
+    """``noise:SIGMA``, ``blur:SIGMA`` or ``autoencoder`` -> (kind, sigma); anything else is a ValueError naming the spec."""
+    if spec == "autoencoder":
+        return "autoencoder", 1.0
     kind, _, value = spec.partition(":")
     try:
         amount = float(value)
     except ValueError:
         amount = -1.0
     if kind not in ("noise", "blur") or not amount >= 0:
-        raise ValueError(f"--degrade {spec!r}: expected noise:SIGMA or blur:SIGMA with SIGMA >= 0, e.g. noise:0.1 or blur:1.0")
+        raise ValueError(f"--degrade {spec!r}: expected noise:SIGMA or blur:SIGMA with SIGMA >= 0, e.g. noise:0.1 or blur:1.0, "
+                         "or autoencoder (a latent checkpoint's own encode-decode round trip)")
     return kind, amount
 
 
-def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator) -> torch.Tensor:
+def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator, autoencoder=None) -> torch.Tensor:
     """An oracle plan (1, 3, T, S, S) in [-1, 1] made imperfect: ``noise:SIGMA`` adds Gaussian pixel noise of
-    that standard deviation (on the [-1, 1] scale), ``blur:SIGMA`` a Gaussian blur of that width in pixels."""
+    that standard deviation (on the [-1, 1] scale), ``blur:SIGMA`` a Gaussian blur of that width in pixels,
+    ``autoencoder`` the round trip through a latent world model's frozen autoencoder (the best its plans can be)."""
     import torchvision.transforms.functional as TF
 
     kind, amount = parse_degrade(spec)
+    if kind == "autoencoder":
+        if autoencoder is None:
+            raise ValueError("--degrade autoencoder needs a latent world model's checkpoint (latent_world_model=true).")
+        return autoencoder.decode_video(autoencoder.encode_video(video))
     if amount == 0:
         return video
     if kind == "noise":
@@ -97,7 +105,8 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
                 if plans == "oracle" and not policy._action_queue:  # a re-plan: hand the IDM the expert's future
                     video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
                     if degrade:
-                        imperfect = degrade_plan(video, degrade, degrade_generator)
+                        imperfect = degrade_plan(video, degrade, degrade_generator,
+                                                 getattr(policy.planner.world_model, "autoencoder", None))
                         plan_mse.append(float((imperfect - video).pow(2).mean()))
                         video = imperfect
                     policy.planner.world_model.sample = lambda *a, _v=video, **k: _v

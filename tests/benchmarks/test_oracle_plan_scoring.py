@@ -107,3 +107,18 @@ def test_degraded_plans_move_away_from_the_oracle_plan_as_the_sigma_grows(oracle
         assert oracle_plans.degrade_plan(video, f"{kind}:0.5", torch.Generator()).shape == video.shape
     small = torch.zeros(1, 3, 1, 4, 4)  # a kernel wider than the frame is cut to fit
     assert oracle_plans.degrade_plan(small, "blur:1.5", torch.Generator()).shape == small.shape
+
+
+def test_the_autoencoder_degradation_is_the_round_trip_and_needs_a_latent_checkpoint(oracle_plans):
+    import torch
+
+    from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
+
+    video = torch.rand(1, 3, 2, 16, 16, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    with pytest.raises(ValueError, match="latent world model"):
+        oracle_plans.degrade_plan(video, "autoencoder", torch.Generator())
+    ae = FrameAutoencoder((8, 16), 4, 16)
+    ae.is_trained.fill_(True)
+    out = oracle_plans.degrade_plan(video, "autoencoder", torch.Generator(), ae)
+    torch.testing.assert_close(out, ae.decode_video(ae.encode_video(video)))
+    assert out.shape == video.shape
