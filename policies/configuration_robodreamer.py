@@ -320,7 +320,13 @@ class RoboDreamerConfig(PreTrainedConfig):
 
     @property
     def action_delta_indices(self) -> list[int]:
-        """Every action of the plan window: the inverse-dynamics targets between consecutive frames."""
+        """Every action of the plan window: the inverse-dynamics targets between consecutive frames.
+
+        A world-model-only stage reads no action, so it asks for the current one only: LeRobot's image datasets
+        decode the whole row (camera frames included) of every queried index, so the plan window's
+        ``plan_frames * frame_stride`` action rows were most of such a stage's data-loading time."""
+        if tuple(self.train_parts) == ("world_model",):
+            return [0]
         return list(range(self.plan_frames * self.frame_stride))
 
     @property

@@ -40,6 +40,14 @@ def test_delta_indices_ask_for_the_plan_window():
     cfg = make_policy().config
     assert cfg.observation_delta_indices == [0, 3, 6]
     assert cfg.action_delta_indices == [0, 1, 2, 3, 4, 5]
+    # a world-model-only stage reads no action: one index, not the plan window's rows (each decoded in full)
+    cfg.train_parts = ("world_model",)
+    assert cfg.action_delta_indices == [0] and cfg.observation_delta_indices == [0, 3, 6]
+    policy = make_policy(train_parts=("world_model",))
+    batch = training_batch(policy)
+    batch[ACTION], batch[f"{ACTION}_is_pad"] = batch[ACTION][:, :1], batch[f"{ACTION}_is_pad"][:, :1]
+    loss, info = policy(batch)
+    assert torch.isfinite(loss) and "idm_loss" not in info
 
 
 def test_forward_reports_both_losses_and_backpropagates():
