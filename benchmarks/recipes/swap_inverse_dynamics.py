@@ -1,0 +1,63 @@
+"""Put one checkpoint's inverse dynamics into another checkpoint (the world model and everything else kept).
+
+    python benchmarks/recipes/swap_inverse_dynamics.py --into outputs/wm_composed/train/checkpoints/last/pretrained_model \
+        --from outputs/idm2/train/checkpoints/last/pretrained_model
+
+The two parts never share parameters (`RoboDreamerConfig.train_parts`), so a world model trained in one stage and
+an inverse dynamics trained in another combine exactly: every ``planner.inverse_dynamics.*`` tensor of ``--from``
+replaces the one of ``--into``, in place. Refused unless both checkpoints build the same inverse dynamics (its
+config fields and tensor shapes) and normalise state and actions with the same statistics (the same dataset).
+``--into``'s training log, if any, gets a line saying what was swapped in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+PREFIX = "planner.inverse_dynamics."
+IDM_FIELDS = ("frame_stride", "idm_backbone", "idm_hidden_dim", "input_features", "output_features")
+STATS = ("policy_preprocessor_step_6_normalizer_processor.safetensors",
+         "policy_postprocessor_step_0_unnormalizer_processor.safetensors")
+
+
+def swap(into: Path, source: Path) -> int:
+    """Copy source's inverse-dynamics tensors into `into`'s model.safetensors; returns how many were replaced."""
+    cfg_a, cfg_b = (json.loads((p / "config.json").read_text()) for p in (into, source))
+    differ = [f for f in IDM_FIELDS if cfg_a.get(f) != cfg_b.get(f)]
+    if differ:
+        raise SystemExit(f"{into} and {source} build different inverse dynamics: {', '.join(differ)} differ.")
+    for name in STATS:
+        a, b = load_file(into / name), load_file(source / name)
+        if a.keys() != b.keys() or any(not torch.equal(a[k], b[k]) for k in a):
+            raise SystemExit(f"{name} differs: the checkpoints were trained on datasets with other statistics.")
+    target, donor = load_file(into / "model.safetensors"), load_file(source / "model.safetensors")
+    keys = sorted(k for k in donor if k.startswith(PREFIX))
+    if not keys or sorted(k for k in target if k.startswith(PREFIX)) != keys:
+        raise SystemExit(f"{into} and {source} hold different inverse-dynamics tensors.")
+    bad = [k for k in keys if target[k].shape != donor[k].shape]
+    if bad:
+        raise SystemExit(f"inverse-dynamics tensors of other shapes: {bad[:4]}")
+    target.update({k: donor[k] for k in keys})
+    save_file(target, str(into / "model.safetensors"), metadata={"format": "pt"})
+    log = into / "training_log.txt"
+    if log.is_file():
+        with log.open("a") as f:
+            f.write(f"# inverse dynamics swapped in from {source} (benchmarks/recipes/swap_inverse_dynamics.py)\n")
+    return len(keys)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--into", type=Path, required=True, help="checkpoint folder that keeps its world model")
+    ap.add_argument("--from", dest="source", type=Path, required=True, help="checkpoint folder whose IDM is copied")
+    args = ap.parse_args()
+    print(f"replaced {swap(args.into, args.source)} inverse-dynamics tensors of {args.into}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,41 @@
+"""benchmarks/recipes/swap_inverse_dynamics.py: one checkpoint's inverse dynamics into another, nothing else."""
+
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("swap_idm", REPO / "benchmarks" / "recipes" / "swap_inverse_dynamics.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_swap_copies_the_inverse_dynamics_only_and_refuses_another_layout(tmp_path):
+    swap = load_script().swap
+    into, source = tmp_path / "into", tmp_path / "source"
+    shutil.copytree(SHIPPED, into)
+    shutil.copytree(SHIPPED, source)
+    donor = load_file(source / "model.safetensors")
+    changed = {k: (v + 1 if k.startswith("planner.") else v) for k, v in donor.items()}  # every tensor differs
+    save_file(changed, str(source / "model.safetensors"))
+    n = swap(into, source)
+    after, before = load_file(into / "model.safetensors"), load_file(SHIPPED / "model.safetensors")
+    idm = [k for k in after if k.startswith("planner.inverse_dynamics.")]
+    assert n == len(idm) > 0 and all(torch.equal(after[k], changed[k]) for k in idm)
+    assert all(torch.equal(after[k], before[k]) for k in after if not k.startswith("planner.inverse_dynamics."))
+    assert "swapped in" in (into / "training_log.txt").read_text().splitlines()[-1]
+
+    cfg = json.loads((source / "config.json").read_text())
+    (source / "config.json").write_text(json.dumps({**cfg, "frame_stride": 8}))
+    with pytest.raises(SystemExit, match="frame_stride"):
+        swap(into, source)
