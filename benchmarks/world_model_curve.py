@@ -9,7 +9,7 @@ A run is an ``OUT`` folder of `benchmarks/recipes/world_model_cpu.sh`: its ``tra
 `tabletop_plan_alignment.py` (same episodes and seeds for all: ``--seed`` + k for episode k of an instruction),
 with the no-change and oracle references, and, with ``--probe-data``, runs `tabletop_grounding_probe.py` on the
 held-out demonstrations there (the moved-block and reference-block gaps). The x axis is the minutes of
-lerobot-train from its first step to the checkpoint's step, read from the log's timestamps; a recipe run is
+lerobot-train from its first step to the checkpoint's step, read from its progress bar; a recipe run is
 pinned to one core with its data worker, so these are CPU-minutes of one core. Each checkpoint's reports are
 kept beside it (``alignment_<set>.json``, ``grounding.json``) and reused by a later call. Measures; asserts nothing.
 """
@@ -21,24 +21,22 @@ import json
 import re
 import subprocess
 import sys
-from datetime import datetime
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-LOG_LINE = re.compile(r"INFO (\d{4}-\d\d-\d\d \d\d:\d\d:\d\d) \S+ (?:step:(\d+)|Start offline training)")
+PROGRESS = re.compile(r"\|\s*(\d+)/\d+ \[((?:\d+:)?\d+:\d+)<")  # tqdm: "| 2753/4000 [56:16<22:20"
 
 
 def minutes_at_steps(log: Path) -> dict[int, float]:
-    """{step: minutes since the start of training} from lerobot-train's log lines (every log_freq steps)."""
-    start, out = None, {0: 0.0}
-    for stamp, step in LOG_LINE.findall(log.read_text(errors="replace").replace("\r", "\n")):
-        t = datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S")
-        if not step:
-            start = t
-        elif start is not None:
-            out[int(step)] = (t - start).total_seconds() / 60
+    """{step: minutes since the start of training}, from lerobot-train's progress bar (its log lines round the step
+    to "1K", "2K" past 999)."""
+    out = {0: 0.0}
+    for step, elapsed in PROGRESS.findall(log.read_text(errors="replace").replace("\r", "\n")):
+        parts = [int(x) for x in elapsed.split(":")]
+        seconds = parts[-1] + 60 * parts[-2] + (3600 * parts[-3] if len(parts) == 3 else 0)
+        out[int(step)] = seconds / 60
     return out
 
 

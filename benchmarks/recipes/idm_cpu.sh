@@ -18,10 +18,7 @@ BIN=.venv/bin
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
 mkdir -p "$OUT"
-if [ ! -f "$OUT/data/meta/info.json" ]; then
-  $BIN/robodreamer-make-demos --split train --episodes 2000 --seed 0 --no-video --image-size 64 \
-    --perturb-steps 8 --perturb-fraction 0.5 --output "$OUT/data"
-fi
+bash benchmarks/recipes/demos_cpu.sh "$OUT/data"
 $BIN/lerobot-train --policy.path=checkpoints/robodreamer_tabletop_cpu --policy.train_parts=[inverse_dynamics] \
   --policy.frame_stride=4 --policy.replan_every=4 \
   --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$OUT/data" --dataset.video_backend=pyav \

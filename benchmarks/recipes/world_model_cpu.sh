@@ -23,10 +23,7 @@ BIN=.venv/bin
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
 mkdir -p "$OUT"
-if [ ! -f "$DATA/meta/info.json" ]; then
-  $BIN/robodreamer-make-demos --split train --episodes 2000 --seed 0 --no-video --image-size 64 \
-    --perturb-steps 8 --perturb-fraction 0.5 --output "$DATA"
-fi
+bash benchmarks/recipes/demos_cpu.sh "$DATA"
 if [ ! -f "$AE/latent_stats.json" ]; then
   $BIN/robodreamer-train-autoencoder --dataset.root "$DATA" --output "$AE" --image-size 32 --channels 32,64,64 \
     --latent-channels 4 --steps 1200 --batch-size 32 --frames 20000 --seed 0 2>&1 | tee "$OUT/autoencoder.log"

@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Ship a latent world-model stage (benchmarks/recipes/world_model_cpu.sh) with an inverse-dynamics stage
+# (benchmarks/recipes/idm_cpu.sh) as one checkpoint, and measure it:
+#   1. WM_OUT's last checkpoint becomes checkpoints/NAME; IDM_OUT's inverse dynamics is swapped in
+#      (swap_inverse_dynamics.py); both stages' training logs are appended to training_log.txt;
+#   2. the config forgets how it was trained (pretrained_path, train_parts, autoencoder_path: the autoencoder's
+#      weights are in model.safetensors), so fine-tuning from it trains both parts, as a fresh policy does;
+#   3. lerobot-eval on 8 unseen instructions x 2 episodes (the recipe's evaluation) -> eval_info.json;
+#   4. the closed loop on oracle plans, exact and through the checkpoint's own autoencoder, 8 instructions x 4
+#      episodes per set -> benchmarks/results/tabletop_oracle_plans_NAME.json.
+# Usage: bash benchmarks/recipes/world_model_cpu_ship.sh WM_OUT IDM_OUT [NAME=robodreamer_tabletop_cpu]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+WM_OUT=${1:?usage: world_model_cpu_ship.sh WM_OUT IDM_OUT [NAME]}
+IDM_OUT=${2:?usage: world_model_cpu_ship.sh WM_OUT IDM_OUT [NAME]}
+NAME=${3:-robodreamer_tabletop_cpu}
+BIN=.venv/bin
+DEST=checkpoints/$NAME
+SRC="$WM_OUT/train/checkpoints/last/pretrained_model"
+IDM="$IDM_OUT/train/checkpoints/last/pretrained_model"
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+for f in "$SRC/model.safetensors" "$IDM/model.safetensors"; do
+  test -f "$f" || { echo "missing $f: run world_model_cpu.sh and idm_cpu.sh first" >&2; exit 2; }
+done
+mkdir -p "$DEST"
+previous=""
+[ -f "$DEST/training_log.txt" ] && previous=$(cat "$DEST/training_log.txt")
+for f in config.json model.safetensors train_config.json policy_preprocessor.json policy_postprocessor.json \
+         policy_preprocessor_step_6_normalizer_processor.safetensors policy_postprocessor_step_0_unnormalizer_processor.safetensors; do
+  cp "$SRC/$f" "$DEST/$f"
+done
+{ [ -n "$previous" ] && printf '%s\n' "$previous"
+  echo "# world-model stage: benchmarks/recipes/world_model_cpu.sh $WM_OUT (lerobot-train, latent world model only)"
+  tr '\r' '\n' < "$WM_OUT/train.log" | grep -v '^ *Training:' | sed -n 's/.*\(INFO.*\)/\1/p'
+  echo "# inverse-dynamics stage: benchmarks/recipes/idm_cpu.sh $IDM_OUT (lerobot-train, inverse dynamics only)"
+  tr '\r' '\n' < "$IDM_OUT/train.log" | grep -v '^ *Training:' | sed -n 's/.*\(INFO.*\)/\1/p'; } > "$DEST/training_log.txt"
+$BIN/python benchmarks/recipes/swap_inverse_dynamics.py --into "$DEST" --from "$IDM"
+sed -i "s#$PWD/##g" "$DEST/train_config.json"
+$BIN/python -c "import json, sys; p = sys.argv[1]; c = json.load(open(p)); c.update(pretrained_path=None, autoencoder_path=None, train_parts=['world_model', 'inverse_dynamics']); open(p, 'w').write(json.dumps(c, indent=4) + '\n')" "$DEST/config.json"
+TASKS=$($BIN/python -c "import importlib.util as u; s=u.spec_from_file_location('t','benchmarks/tabletop_results.py'); m=u.module_from_spec(s); s.loader.exec_module(m); print(','.join(m.eval_instructions(m.load_recipe('cpu'), 'test_unseen')))")
+rm -rf "$WM_OUT/eval_unseen"
+$BIN/lerobot-eval --policy.path=$DEST --policy.device=cpu --env.type=robodreamer_tabletop --env.task="$TASKS" \
+  --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false --output_dir="$WM_OUT/eval_unseen" --seed=1000 \
+  --env.reward_type=progress
+sed "s#$PWD/##g" "$WM_OUT/eval_unseen/eval_info.json" > "$DEST/eval_info.json"
+$BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint $DEST --plans oracle --episodes-per-instruction 4 \
+  --degrade autoencoder --out "benchmarks/results/tabletop_oracle_plans_$NAME.json"
