@@ -12,15 +12,19 @@ import torch
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+ALL_SHIPPED = [SHIPPED, REPO / "checkpoints" / "monolithic_tabletop_cpu"]  # the composed model and its baseline
 
 
-def test_the_shipped_checkpoint_is_small_and_complete():
-    files = {p.name for p in SHIPPED.iterdir()}
+@pytest.mark.parametrize("ckpt", ALL_SHIPPED, ids=lambda p: p.name)
+def test_the_shipped_checkpoint_is_small_and_complete(ckpt):
+    files = {p.name for p in ckpt.iterdir()}
     assert {"config.json", "model.safetensors", "train_config.json", "training_log.txt", "eval_info.json"} <= files
     assert any(name.startswith("policy_preprocessor") for name in files)
-    assert (SHIPPED / "model.safetensors").stat().st_size < 20 * 2**20  # small enough for a git repository
-    assert "End of training" in (SHIPPED / "training_log.txt").read_text() or "step:" in (SHIPPED / "training_log.txt").read_text()
-    info = json.loads((SHIPPED / "eval_info.json").read_text())
+    assert (ckpt / "model.safetensors").stat().st_size < 20 * 2**20  # small enough for a git repository
+    assert "End of training" in (ckpt / "training_log.txt").read_text() or "step:" in (ckpt / "training_log.txt").read_text()
+    config = json.loads((ckpt / "config.json").read_text())
+    assert config["pretrained_path"] is None and config.get("autoencoder_path") is None  # stands alone
+    info = json.loads((ckpt / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] > 0 and 0 <= info["overall"]["pc_success"] <= 100
 
 
@@ -32,15 +36,16 @@ def test_the_readme_quotes_the_shipped_eval_info():
     assert re.search(rf"{info['overall']['pc_success']:.1f}% of {n} episodes", readme), "README must quote eval_info.json"
 
 
-def test_the_shipped_checkpoint_loads_strictly_and_plans_on_the_tabletop():
+@pytest.mark.parametrize("ckpt", ALL_SHIPPED, ids=lambda p: p.name)
+def test_the_shipped_checkpoint_loads_strictly_and_plans_on_the_tabletop(ckpt):
     import lerobot_policy_robodreamer  # noqa: F401
     from lerobot.policies.factory import make_pre_post_processors
 
     from lerobot_policy_robodreamer import RoboDreamerPolicy
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
 
-    policy = RoboDreamerPolicy.from_pretrained(SHIPPED, strict=True).eval()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(SHIPPED))
+    policy = RoboDreamerPolicy.from_pretrained(ckpt, strict=True).eval()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
     cfg = policy.config
     env = RoboDreamerTabletopEnv(task="move red block near yellow block", image_size=cfg.image_features[cfg.camera_key].shape[-1])
     obs, _ = env.reset(seed=0)
