@@ -89,6 +89,9 @@ class ReadsTheRelation:
     def conditions_for(self, instruction: str, components: list[str]) -> list[str]:
         return [instruction] if self.composition == "monolithic" else list(components)
 
+    def diffused_shape(self, video_shape):
+        return tuple(video_shape)  # a pixel world model diffuses the frames themselves
+
     def denoising_error(self, future, first, conditions, noise, timesteps, guidance_scale=1.0):
         assert noise.shape == future.shape and timesteps.shape == (len(conditions),)
         self.scales.add(guidance_scale)

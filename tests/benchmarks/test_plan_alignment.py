@@ -12,7 +12,8 @@ from bench_scripts import load_benchmark
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
-STRIDE = json.loads((SHIPPED / "config.json").read_text())["frame_stride"]  # the shipped plan layout
+SHIPPED_CONFIG = json.loads((SHIPPED / "config.json").read_text())
+STRIDE, PLAN_FRAMES = SHIPPED_CONFIG["frame_stride"], SHIPPED_CONFIG["plan_frames"]  # the shipped plan layout
 # Its no-change plan is aligned at seed 1001 and not at 1000 (the block already sits behind): the counts differ
 TEXT = "move green block behind red block"
 
@@ -67,18 +68,18 @@ def test_a_still_model_scores_like_the_no_change_plan_and_the_oracle_like_its_fr
     written = json.loads(out.read_text())
     assert written == json.loads(json.dumps(report))
     assert {"aligned", "plans", "reference_aligned", "oracle_aligned"} <= set(written)
-    assert written["plans"] == 2 and still_world_model.frames == [4, 4]  # the checkpoint's plan_frames, one plan per episode
+    assert written["plans"] == 2 and still_world_model.frames == [PLAN_FRAMES] * 2  # the checkpoint's, one plan per episode
     assert written["aligned"] == written["reference_aligned"] == 1
     assert [e["seed"] for e in written["episodes"]] == [1000, 1001]
     assert [e["aligned"] for e in written["episodes"]] == [e["static_plan_aligned"] for e in written["episodes"]] == [False, True]
-    expected = oracle_verdicts(TEXT, [1000, 1001], 4, STRIDE)
+    expected = oracle_verdicts(TEXT, [1000, 1001], PLAN_FRAMES, STRIDE)
     assert [e["oracle_aligned"] for e in written["episodes"]] == expected
     assert written["oracle_aligned"] == sum(expected)
     assert written["per_instruction"] == {TEXT: {k: written[k] for k in ("plans", "aligned", "reference_aligned", "oracle_aligned")}}
     assert written["rates"]["reference"]["successes"] == 1 and written["rates"]["reference"]["n"] == 2
     low, high = written["rates"]["oracle"]["ci95"]
     assert 0 <= low <= written["rates"]["oracle"]["rate"] <= high <= 1
-    assert (written["checkpoint"], written["horizon_frames"], written["frame_stride"]) == ("checkpoints/robodreamer_tabletop_cpu", 4, STRIDE)
+    assert (written["checkpoint"], written["horizon_frames"], written["frame_stride"]) == ("checkpoints/robodreamer_tabletop_cpu", PLAN_FRAMES, STRIDE)
     assert "--episodes-per-instruction 2" in written["command"]
     assert set(written["episodes"][0]["checks"]) == {"model", "still", "oracle"}
 
@@ -114,12 +115,19 @@ def test_bad_input_is_refused_by_name(scoring, tmp_path, flags, message):
 @pytest.mark.parametrize("row", ["a_robodreamer", "d_goal_image"])  # language alone; language + the episode's goal image
 def test_tabletop_results_align_scores_with_it_and_keeps_its_layout(scoring, still_world_model, tmp_path, monkeypatch, row):
     import argparse
+    import shutil
+
+    # a checkpoint trained with the goal-image component (the shipped one is language only): the shipped files with
+    # goal_modalities on; the goal encoder's weights start from their initialisation (the world model is replaced here)
+    with_goal = tmp_path / "with_goal"
+    shutil.copytree(SHIPPED, with_goal)
+    (with_goal / "config.json").write_text(json.dumps({**SHIPPED_CONFIG, "goal_modalities": ["goal_image"]}))
 
     results = load_benchmark("tabletop_results")
     recipe = json.loads((REPO / "benchmarks" / "recipes" / "cpu.json").read_text())
     recipe["eval"].update(sets=["test_seen"], episodes_per_instruction=2, seed=1000)
     monkeypatch.setattr(results, "eval_instructions", lambda recipe, split: [TEXT])
-    monkeypatch.setattr(results, "checkpoint_dir", lambda *a, **k: SHIPPED)
+    monkeypatch.setattr(results, "checkpoint_dir", lambda *a, **k: with_goal)
     results.cmd_align(recipe, tmp_path, argparse.Namespace(row=row, seed=0))
     rows = json.loads((tmp_path / "align" / f"{row}_s0.json").read_text())["test_seen"]
     assert [set(r) for r in rows] == [{"instruction", "seed", "relation", "aligned", "static_plan_aligned", "oracle_aligned"}] * 2
