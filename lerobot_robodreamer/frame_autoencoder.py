@@ -12,9 +12,11 @@ policy is built for training, and never again (a shipped checkpoint does not dep
 Shapes: frames ``(N, 3, H, W)`` in [-1, 1] <-> latents ``(N, c, H / f, W / f)``, standardised per channel,
 with ``f = 2 ** (len(channels) - 1)``.
 
-Encoding is memoised: the autoencoder is frozen, so a frame's latent never changes, and a training run sees
-each dataset frame many times (every clip has plan_frames + 1 of them). Encoding all of a clip's frames
-afresh would cost more than the U-Net step on its latents; from the cache it costs a hash per frame.
+Encoding can be memoised (``memoise=True``, what the world model's training loss and denoising error ask for):
+the autoencoder is frozen, so a frame's latent never changes, and a training run sees each dataset frame many
+times (every clip has plan_frames + 1 of them). Encoding all of a clip's frames afresh would cost more than the
+U-Net step on its latents; from the memo it costs a hash per frame. Planning encodes without it: a camera frame
+at inference is new every time, and the memo would only grow.
 """
 
 from __future__ import annotations
@@ -117,9 +119,11 @@ class FrameAutoencoder(nn.Module):
             )
 
     @torch.no_grad()
-    def encode(self, frames: Tensor) -> Tensor:
-        """frames (N, 3, H, W) in [-1, 1] -> standardised latents (N, c, H/f, W/f) (posterior mean), memoised."""
+    def encode(self, frames: Tensor, memoise: bool = False) -> Tensor:
+        """frames (N, 3, H, W) in [-1, 1] -> standardised latents (N, c, H/f, W/f) (posterior mean)."""
         self._check_trained()
+        if not memoise:
+            return self._encode_uncached(frames)
         flat = frames.detach().float().contiguous().cpu().numpy()
         keys = [hashlib.blake2b(f.tobytes(), digest_size=16).digest() for f in flat]
         missing = [i for i, k in enumerate(keys) if k not in self._cache]
@@ -142,10 +146,10 @@ class FrameAutoencoder(nn.Module):
         raw = latents * self.latent_std[:, None, None] + self.latent_mean[:, None, None]
         return self.vae.decode(raw).sample.clamp(-1, 1)
 
-    def encode_video(self, video: Tensor) -> Tensor:
+    def encode_video(self, video: Tensor, memoise: bool = False) -> Tensor:
         """(B, 3, T, H, W) -> (B, c, T, h, w)."""
         b, _, t = video.shape[:3]
-        flat = self.encode(video.transpose(1, 2).reshape(b * t, *video.shape[1:2], *video.shape[3:]))
+        flat = self.encode(video.transpose(1, 2).reshape(b * t, *video.shape[1:2], *video.shape[3:]), memoise)
         return flat.reshape(b, t, *flat.shape[1:]).transpose(1, 2)
 
     def decode_video(self, latents: Tensor) -> Tensor:

@@ -131,10 +131,12 @@ class VideoWorldModel(nn.Module):
         return (b, self.autoencoder.vae.config.latent_channels, t, h // f, w // f)
 
     def _encode(self, future: Tensor, first_frame: Tensor) -> tuple[Tensor, Tensor]:
-        """Frames -> what the U-Net diffuses: the same frames, or a latent model's latents."""
+        """Frames -> what the U-Net diffuses: the same frames, or a latent model's latents (memoised: training and
+        probing read the same dataset frames again and again)."""
         if not self.is_latent:
             return future, first_frame
-        return self.autoencoder.encode_video(future), self.autoencoder.encode(first_frame)
+        ae = self.autoencoder
+        return ae.encode_video(future, memoise=True), ae.encode(first_frame, memoise=True)
 
     # ---- conditions -------------------------------------------------------------------------------------
     def conditions_for(self, instruction: str, components: list[str]) -> list[str]:

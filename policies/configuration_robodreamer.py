@@ -249,7 +249,7 @@ class RoboDreamerConfig(PreTrainedConfig):
     def _validate_latent_fields(self, unet_downsampling: int) -> None:
         self.autoencoder_channels = tuple(self.autoencoder_channels)
         ae_down = 2 ** (len(self.autoencoder_channels) - 1)
-        if self.image_size % ae_down or (self.image_size // ae_down) % unet_downsampling:
+        if self.image_size % ae_down or self.latent_size % unet_downsampling:
             raise ValueError(
                 f"A latent world model needs image_size divisible by the autoencoder's downsampling {ae_down} "
                 f"(autoencoder_channels={self.autoencoder_channels}), and the latent side by the U-Net's "

@@ -43,12 +43,12 @@ def test_latents_are_standardised_and_the_memo_returns_what_the_encoder_computes
     frames, _, _ = load_frames(str(synthetic_dataset), "local/synthetic", None, 40, 32, seed=1)
     ae = FrameAutoencoder(CHANNELS, 4, 32, str(autoencoder_dir))
     assert bool(ae.is_trained) and not any(p.requires_grad for p in ae.parameters())
-    latents = ae.encode(frames)
+    latents = ae.encode(frames, memoise=True)
     assert latents.shape == (40, 4, 16, 16)
     assert latents.mean((0, 2, 3)).abs().max() < 0.5 and (latents.std((0, 2, 3)) - 1).abs().max() < 0.5
     unique = len({f.numpy().tobytes() for f in frames})  # the square stops at the border: repeated frames
     assert len(ae._cache) == unique
-    again = ae.encode(frames[[3, 1, 3]])  # served from the memo, in the order asked, duplicates included
+    again = ae.encode(frames[[3, 1, 3]], memoise=True)  # served from the memo, in the order asked, duplicates included
     torch.testing.assert_close(again, ae._encode_uncached(frames[[3, 1, 3]]), atol=1e-5, rtol=1e-5)
     assert len(ae._cache) == unique
     decoded = ae.decode(latents[:2])
@@ -72,9 +72,9 @@ def test_weights_from_a_state_dict_mark_it_trained_and_drop_stale_latents(autoen
     fresh = FrameAutoencoder(CHANNELS, 4, 32)
     frame = torch.rand(1, 3, 32, 32) * 2 - 1
     fresh.is_trained.fill_(True)
-    stale = fresh.encode(frame)
+    stale = fresh.encode(frame, memoise=True)
     fresh.load_state_dict(trained.state_dict())
-    torch.testing.assert_close(fresh.encode(frame), trained.encode(frame))
+    torch.testing.assert_close(fresh.encode(frame, memoise=True), trained.encode(frame))
     assert not torch.allclose(stale, trained.encode(frame))
 
 
@@ -91,12 +91,15 @@ def test_a_latent_world_model_trains_the_unet_only_and_plans_in_frames(autoencod
     loss, _ = wm.loss(future, first, ["pick red block"] * 2, [["pick red block"]] * 2,
                       generator=torch.Generator().manual_seed(0))
     loss.backward()
+    memo = len(wm.autoencoder._cache)
+    assert memo == 2 * 3 + 2  # the loss memoises every frame it encoded
     assert all(p.grad is None for p in wm.autoencoder.parameters())
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in wm.denoiser.unet.parameters())
     assert wm.diffused_shape((2, 3, 3, 32, 32)) == (2, 4, 3, 16, 16)
     plan = wm.sample(first, ["pick red block"] * 2, [["pick red block"]] * 2, num_frames=3, num_inference_steps=2,
                      guidance_scale=2.0, generator=torch.Generator().manual_seed(0))
     assert plan.shape == (2, 3, 3, 32, 32) and plan.abs().max() <= 1
+    assert len(wm.autoencoder._cache) == memo  # planning does not grow the memo: its frames are new every time
     noise = torch.randn(wm.diffused_shape(future.shape))
     err = wm.denoising_error(future, first, [["pick red block"]] * 2, noise, torch.tensor([5, 100]))
     assert err.shape == (2,) and torch.isfinite(err).all()
