@@ -58,6 +58,20 @@ class ConditionalDenoiser(nn.Module):
             self.perceiver = perceiver
 
 
+def motion_weights(future: Tensor, first_frame: Tensor, strength: float) -> Tensor:
+    """Per-position loss weights ``(B, 1, T, H, W)`` that grow with how much the plan changes there.
+
+    future: ``(B, C, T, H, W)`` and first_frame ``(B, C, H, W)``, in the space the U-Net diffuses. The weight is
+    ``1 + strength * m / mean(m)``, m the mean absolute change from the current frame over channels, then scaled to
+    mean 1 per sample, so the loss keeps its size. Why (not in the paper): the blocks and the gripper that the
+    instruction decides cover a few percent of a frame, so an unweighted loss is almost all the static table.
+    """
+    change = (future - first_frame[:, :, None]).abs().mean(1, keepdim=True)  # (B, 1, T, H, W)
+    dims = tuple(range(1, change.dim()))
+    weights = 1 + strength * change / change.mean(dims, keepdim=True).clamp(min=1e-6)
+    return weights / weights.mean(dims, keepdim=True)
+
+
 class VideoWorldModel(nn.Module):
     """Args beyond the U-Net config and encoders (each a policy config field of the same name):
     goal_modalities: the multimodal components this model is trained with (subset of GOAL_MODALITIES).
@@ -65,6 +79,7 @@ class VideoWorldModel(nn.Module):
     low_res_noise_aug_max / low_res_noise_aug_sample: a super-resolution stage's augmentation of its
         low-resolution input, as a fraction of the diffusion schedule (uniform in [0, max] in training,
         fixed at sampling; Imagen's conditioning augmentation).
+    motion_loss_weight: > 0 weights the loss toward what changes in the plan (`motion_weights`; not in the paper).
     autoencoder: a frozen `FrameAutoencoder` whose latents the U-Net diffuses (its ``in_channels`` are then the
         latent channels); None diffuses pixels, as the paper does.
     """
@@ -89,6 +104,7 @@ class VideoWorldModel(nn.Module):
         low_res_noise_aug_max: float = 0.25,
         low_res_noise_aug_sample: float = 0.1,
         autoencoder: FrameAutoencoder | None = None,
+        motion_loss_weight: float = 0.0,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -100,6 +116,9 @@ class VideoWorldModel(nn.Module):
                                           goal_condition_prob, goal_only_prob)
         self.goal_modalities = tuple(goal_modalities)
         self.min_snr_gamma = min_snr_gamma
+        if motion_loss_weight < 0:
+            raise ValueError(f"motion_loss_weight must be >= 0 (0 = the paper's unweighted loss): got {motion_loss_weight}.")
+        self.motion_loss_weight = motion_loss_weight
         self.diffuse_residual = diffuse_residual
         self.is_super_resolution = unet_config.extra_video_channels > 0
         self.goal_channels = unet_config.goal_channels
@@ -243,7 +262,10 @@ class VideoWorldModel(nn.Module):
         averaged = self._composed_prediction(noisy, t, first_frame, chosen, goals, context)
 
         target = training_target(self.scheduler, x0, noise, t)
-        per_sample = (averaged - target).pow(2).flatten(1).mean(1)
+        squared = (averaged - target).pow(2)
+        if self.motion_loss_weight:
+            squared = squared * motion_weights(future, first_frame, self.motion_loss_weight)
+        per_sample = squared.flatten(1).mean(1)
         weight = min_snr_weight(self.scheduler, t, self.min_snr_gamma)
         loss = (weight * per_sample).mean()
         info = {"diffusion_loss": loss.item(), "conditions_per_sample": sum(map(len, chosen)) / b}

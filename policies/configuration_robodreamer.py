@@ -109,6 +109,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # Departure from the paper on purpose: diffuse the change from the current frame, which is exactly
     # zero on the static background that a CPU-sized model would otherwise spend its capacity on.
     diffuse_residual: bool = True
+    # Not in the paper: > 0 weights the denoising loss toward the positions that change over the plan (the
+    # blocks and gripper the instruction decides), e.g. 2.0; 0 is the paper's unweighted loss.
+    motion_loss_weight: float = 0.0
     ema_decay: float = 0.995
     sample_with_ema: bool = True
 

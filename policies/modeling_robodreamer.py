@@ -330,6 +330,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         whole_instruction_prob=config.whole_instruction_prob,
         condition_dropout_prob=config.condition_dropout_prob,
         diffuse_residual=config.diffuse_residual,
+        motion_loss_weight=config.motion_loss_weight,
         ema_decay=config.ema_decay,
         goal_encoder=goal_encoder,
         perceiver=perceiver,

@@ -7,9 +7,14 @@
 #      one at the decoder's plan layout (8 frames every 4 steps), language components only; the checkpoint's
 #      inverse dynamics (and its text encoder, whose shapes still fit) are kept. A checkpoint every SAVE steps,
 #      for the learning curve (benchmarks/world_model_curve.py).
-# Usage: bash benchmarks/recipes/world_model_cpu.sh OUT STEPS [COMPOSITION=compositional] [SEED=0] [SAVE=STEPS]
+# Usage: bash benchmarks/recipes/world_model_cpu.sh OUT STEPS [COMPOSITION=compositional] [SEED=0] [SAVE=STEPS] [ARGS...]
 #   COMPOSITION=monolithic trains the paper's baseline: the same network conditioned on the whole sentence.
-# Environment: DATA (default outputs/idm/data), AE (default outputs/latent/ae).
+#   ARGS are more lerobot-train flags, e.g. --policy.motion_loss_weight=2.0 --policy.attention_levels=[true,true].
+# Environment: DATA (default outputs/idm/data), AE (default outputs/latent/ae), FROM (the checkpoint to start from,
+#   default checkpoints/robodreamer_tabletop_cpu; its world model is kept where the shapes fit, so starting from the
+#   shipped latent model continues it). The shipped world models started from the pixel checkpoint of commit
+#   940ee86: `git archive 940ee86 checkpoints/robodreamer_tabletop_cpu | tar -x -C outputs/pixel_start`, then
+#   FROM=outputs/pixel_start/checkpoints/robodreamer_tabletop_cpu.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT=${1:?usage: world_model_cpu.sh OUT STEPS [COMPOSITION] [SEED] [SAVE]}
@@ -19,6 +24,7 @@ SEED=${4:-0}
 SAVE=${5:-$STEPS}
 DATA=${DATA:-outputs/idm/data}
 AE=${AE:-outputs/latent/ae}
+FROM=${FROM:-checkpoints/robodreamer_tabletop_cpu}
 BIN=.venv/bin
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
@@ -28,7 +34,7 @@ if [ ! -f "$AE/latent_stats.json" ]; then
   $BIN/robodreamer-train-autoencoder --dataset.root "$DATA" --output "$AE" --image-size 32 --channels 32,64,64 \
     --latent-channels 4 --steps 1200 --batch-size 32 --frames 20000 --seed 0 2>&1 | tee "$OUT/autoencoder.log"
 fi
-$BIN/lerobot-train --policy.path=checkpoints/robodreamer_tabletop_cpu --policy.train_parts=[world_model] \
+$BIN/lerobot-train --policy.path="$FROM" --policy.train_parts=[world_model] \
   --policy.latent_world_model=true --policy.autoencoder_path="$AE" --policy.autoencoder_channels=[32,64,64] \
   --policy.autoencoder_latent_channels=4 --policy.unet_channels=[32,64] --policy.attention_levels=[false,true] \
   --policy.plan_frames=8 --policy.frame_stride=4 --policy.replan_every=4 \
@@ -36,4 +42,4 @@ $BIN/lerobot-train --policy.path=checkpoints/robodreamer_tabletop_cpu --policy.t
   --policy.scheduler_warmup_steps=100 \
   --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$DATA" --dataset.video_backend=pyav \
   --policy.device=cpu --num_workers=1 --log_freq=50 --wandb.enable=false --policy.push_to_hub=false \
-  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" 2>&1 | tee "$OUT/train.log"
+  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" "${@:6}" 2>&1 | tee "$OUT/train.log"

@@ -124,3 +124,39 @@ def test_denoising_error_is_the_training_loss_per_sample_with_given_conditions()
     guided = model.denoising_error(future, first, chosen, noise, t, use_ema=False, guidance_scale=3.0)
     assert not torch.allclose(guided[[0, 2]], errors[[0, 2]])  # rows with language move away from w = 1
     torch.testing.assert_close(guided[1], null[1])  # a null-only row is the same at every scale
+
+
+def test_motion_weights_favour_what_changes_and_keep_the_loss_scale():
+    from lerobot_robodreamer.world_model import motion_weights
+
+    first = torch.zeros(2, 3, 8, 8)
+    future = torch.zeros(2, 3, 4, 8, 8)
+    future[0, :, :, 2:4, 2:4] = 1.0  # sample 0: a block appears in one corner of every frame
+    future[1, :, 1:, 5, 5] = -0.5  # sample 1: one pixel changes from frame 1 on
+    weights = motion_weights(future, first, strength=2.0)
+    assert weights.shape == (2, 1, 4, 8, 8)
+    torch.testing.assert_close(weights.flatten(1).mean(1), torch.ones(2))  # the loss keeps its size per sample
+    assert weights[0, 0, 0, 2, 2] > 3 * weights[0, 0, 0, 6, 6]  # the changing corner outweighs the still table
+    assert weights[1, 0, 1, 5, 5] > weights[1, 0, 0, 5, 5]  # before the change, that pixel is table too
+    still = motion_weights(torch.zeros(1, 3, 2, 4, 4), torch.zeros(1, 3, 4, 4), strength=2.0)
+    torch.testing.assert_close(still, torch.ones_like(still))  # nothing moves: the paper's unweighted loss
+
+
+def test_motion_loss_weight_zero_is_the_papers_loss_and_a_negative_one_is_refused():
+    future, first = torch.rand(2, 3, 2, 16, 16) * 2 - 1, torch.rand(2, 3, 16, 16) * 2 - 1
+    chosen = [["move red block"], ["pick red block"]]
+
+    def loss_of(model):
+        torch.nn.init.normal_(model.denoiser.unet.out_conv.spatial.weight, std=0.1)
+        return model.loss(future, first, ["", ""], [[], []], generator=torch.Generator().manual_seed(1),
+                          rng=random.Random(0), chosen=chosen)[0]
+
+    torch.manual_seed(3)
+    plain = loss_of(make_model())
+    torch.manual_seed(3)
+    weighted = loss_of(make_model(motion_loss_weight=2.0))
+    torch.manual_seed(3)
+    torch.testing.assert_close(loss_of(make_model(motion_loss_weight=0.0)), plain)
+    assert not torch.allclose(weighted, plain)
+    with pytest.raises(ValueError, match="motion_loss_weight must be >= 0"):
+        make_model(motion_loss_weight=-1.0)
