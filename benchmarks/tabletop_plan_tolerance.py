@@ -58,7 +58,7 @@ def main() -> None:
         fig, ax = plt.subplots(figsize=(6, 4))
         for split in sorted({row["set"] for row in rows}):
             mine = [row for row in rows if row["set"] == split]
-            for kind, marker in (("oracle", "o"), ("noise", "s"), ("blur", "^"), ("model", "*")):
+            for kind, marker in (("oracle", "o"), ("noise", "s"), ("blur", "^"), ("autoencoder", "D"), ("model", "*")):
                 group = [row for row in mine if row["plans"] == kind or row["plans"].startswith(f"oracle_{kind}")]
                 if not group:
                     continue
