@@ -7,8 +7,7 @@
 #      weights are in model.safetensors), so fine-tuning from it trains both parts, as a fresh policy does;
 #   3. lerobot-eval on 8 unseen instructions x 2 episodes (the recipe's evaluation) -> eval_info.json;
 #   4. the closed loop on oracle plans, exact, through the checkpoint's own autoencoder and degraded (pixel noise,
-#      blur), 8 instructions x 4 episodes per set -> benchmarks/results/tabletop_oracle_plans_NAME.json, and for the
-#      composed checkpoint the tolerance plot docs/results/plan_tolerance.png.
+#      blur, for the composed checkpoint), 8 instructions x 4 episodes per set -> benchmarks/results/tabletop_oracle_plans_NAME.json.
 # Usage: bash benchmarks/recipes/world_model_cpu_ship.sh WM_OUT IDM_OUT [NAME=robodreamer_tabletop_cpu]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -44,13 +43,9 @@ $BIN/lerobot-eval --policy.path=$DEST --policy.device=cpu --env.type=robodreamer
   --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false --output_dir="$WM_OUT/eval_unseen" --seed=1000 \
   --env.reward_type=progress
 sed "s#$PWD/##g" "$WM_OUT/eval_unseen/eval_info.json" > "$DEST/eval_info.json"
-if [ "$NAME" = robodreamer_tabletop_cpu ]; then  # the tolerance curve
-  $BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint $DEST --plans oracle --episodes-per-instruction 4 --degrade autoencoder noise:0.3 noise:0.6 blur:0.7 blur:1.5 \
-    --out "benchmarks/results/tabletop_oracle_plans_$NAME.json"
-  # The world model's own plans join the plot as a second report (docs/results.md, "Tolerance to imperfect plans").
-  $BIN/python benchmarks/tabletop_plan_tolerance.py "benchmarks/results/tabletop_oracle_plans_$NAME.json" \
-    --plot docs/results/plan_tolerance.png
-else
-  $BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint $DEST --plans oracle --episodes-per-instruction 4 \
-    --degrade autoencoder --out "benchmarks/results/tabletop_oracle_plans_$NAME.json"
-fi
+DEGRADE=autoencoder
+[ "$NAME" = robodreamer_tabletop_cpu ] && DEGRADE="autoencoder noise:0.3 noise:0.6 blur:0.7 blur:1.5"  # the tolerance set
+# shellcheck disable=SC2086  # DEGRADE is a list of specs
+$BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint $DEST --plans oracle --episodes-per-instruction 4 \
+  --degrade $DEGRADE --out "benchmarks/results/tabletop_oracle_plans_$NAME.json"
+# The tolerance plot takes this report and the world model's own plans: docs/results.md, "Tolerance to imperfect plans".

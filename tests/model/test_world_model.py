@@ -151,11 +151,8 @@ def test_motion_loss_weight_zero_is_the_papers_loss_and_a_negative_one_is_refuse
         return model.loss(future, first, ["", ""], [[], []], generator=torch.Generator().manual_seed(1),
                           rng=random.Random(0), chosen=chosen)[0]
 
-    torch.manual_seed(3)
-    plain = loss_of(make_model())
-    torch.manual_seed(3)
+    plain = loss_of(make_model())  # make_model seeds torch, so the three models and their output layers are equal
     weighted = loss_of(make_model(motion_loss_weight=2.0))
-    torch.manual_seed(3)
     torch.testing.assert_close(loss_of(make_model(motion_loss_weight=0.0)), plain)
     assert not torch.allclose(weighted, plain)
     with pytest.raises(ValueError, match="motion_loss_weight must be >= 0"):
