@@ -14,6 +14,8 @@ Design (each choice is a config field of `VideoUNetConfig`):
 - Optional goal channels (``goal_channels``): a goal image (or sketch) concatenated to every noisy frame,
   spatially aligned like the current frame, for the pass of a goal condition; zeros for every other
   condition, so a goal stays one component of the composition. (The paper feeds goals as tokens only.)
+- Optional grounding channels (``grounding_channels``, not in the paper): a condition's grounding map
+  (`grounding.GroundingMap`, where its words point in the current frame), on the input the same way.
 - Super-resolution stages of the cascade (`cascade.py`) also take the upsampled low-resolution plan on
   channels (``extra_video_channels``) and the level of the noise augmentation applied to it
   (``noise_level_conditioning``, Imagen's conditioning augmentation), which joins the time embedding.
@@ -47,6 +49,7 @@ class VideoUNetConfig:
     extra_video_channels: int = 0  # cascade super-resolution: the upsampled low-res plan, on channels
     noise_level_conditioning: bool = False  # cascade: embed the low-res input's augmentation level
     goal_channels: int = 0  # a goal image's channels on the input (0 = goals reach the U-Net as tokens only)
+    grounding_channels: int = 0  # a condition's grounding map on the input (0 = none; not in the paper)
 
     def __post_init__(self):
         if len(self.attention_levels) != len(self.channels):
@@ -185,7 +188,8 @@ class VideoUNet(nn.Module):
         self.pooled_cond = nn.Linear(cfg.cond_dim, embed_dim)
         # Noisy frames and the current frame, concatenated on channels (paper: 6 in, 3 out); a
         # super-resolution stage adds the upsampled low-resolution plan (9 in).
-        self.stem = PseudoConv3d(2 * cfg.in_channels + cfg.extra_video_channels + cfg.goal_channels, ch[0])
+        self.stem = PseudoConv3d(2 * cfg.in_channels + cfg.extra_video_channels + cfg.goal_channels + cfg.grounding_channels,
+                                 ch[0])
 
         n_levels, n_blocks = len(ch), cfg.res_blocks_per_level
         self.down = nn.ModuleList()
@@ -238,10 +242,11 @@ class VideoUNet(nn.Module):
 
     def forward(self, noisy: Tensor, timesteps: Tensor, first_frame: Tensor, tokens: Tensor, mask: Tensor,
                 extra_video: Tensor | None = None, noise_level: Tensor | None = None,
-                goal_image: Tensor | None = None) -> Tensor:
+                goal_image: Tensor | None = None, grounding: Tensor | None = None) -> Tensor:
         """noisy (B, C, T, H, W), timesteps (B,), first_frame (B, C, H, W), tokens (B, L, D), mask (B, L);
         extra_video (B, extra_video_channels, T, H, W) and noise_level (B,) for a super-resolution stage;
-        goal_image (B, goal_channels, H, W) with goal_channels (None = zeros: a condition without a goal)."""
+        goal_image (B, goal_channels, H, W) with goal_channels (None = zeros: a condition without a goal);
+        grounding (B, grounding_channels, H, W) with grounding_channels (None = zeros: the null condition)."""
         b, _, t, h, w = noisy.shape
         levels = len(self.cfg.channels)
         if h % 2 ** (levels - 1) or w % 2 ** (levels - 1):
@@ -269,6 +274,12 @@ class VideoUNet(nn.Module):
             if goal_image.shape != (b, self.cfg.goal_channels, h, w):
                 raise ValueError(f"goal_image must be {(b, self.cfg.goal_channels, h, w)}: got {tuple(goal_image.shape)}.")
             inputs.append(goal_image[:, :, None].expand(-1, -1, t, -1, -1))
+        if self.cfg.grounding_channels:
+            if grounding is None:
+                grounding = noisy.new_zeros(b, self.cfg.grounding_channels, h, w)
+            if grounding.shape != (b, self.cfg.grounding_channels, h, w):
+                raise ValueError(f"grounding must be {(b, self.cfg.grounding_channels, h, w)}: got {tuple(grounding.shape)}.")
+            inputs.append(grounding[:, :, None].expand(-1, -1, t, -1, -1))
         x = torch.cat(inputs, dim=1)  # (B, 2C [+ C_extra], T, H, W)
         x = self.stem(x)
         # 3. down

@@ -21,6 +21,10 @@ Goal inputs are ``{modality: (B, 3, H, W)}`` in [-1, 1] (`image_conditioning`).
 With an `autoencoder` (a latent world model, not in the paper), every method still takes and returns frames;
 inside, the frames are encoded to the frozen autoencoder's standardised latents, the U-Net diffuses those,
 and `sample` decodes the plan back to frames.
+
+With a `grounding` network (not in the paper), every language condition slot also gets a grounding map of the
+current frame (`grounding.GroundingMap`) on the U-Net's input channels, and its first channel a dense auxiliary
+target, the plan's `change_map`, weighted by `grounding_loss_weight`.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from __future__ import annotations
 import random
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.func import functional_call
 
@@ -35,6 +40,7 @@ from lerobot_robodreamer.conditioning import Condition, ConditionSampling, GoalR
 from lerobot_robodreamer.diffusion import VideoSampler, make_scheduler, min_snr_weight, training_target
 from lerobot_robodreamer.ema import ExponentialMovingAverage
 from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
+from lerobot_robodreamer.grounding import GroundingMap, change_map
 from lerobot_robodreamer.guidance import compose_predictions
 from lerobot_robodreamer.video_unet import VideoUNet, VideoUNetConfig
 
@@ -43,10 +49,11 @@ COMPOSITIONS = ("compositional", "monolithic")
 
 class ConditionalDenoiser(nn.Module):
     """The trainable parts: the U-Net, the text encoder, the learned null condition (one token) and, when
-    enabled, the goal-image / sketch encoder and the Perceiver resampler shared by all conditions."""
+    enabled, the goal-image / sketch encoder, the Perceiver resampler shared by all conditions and the grounding
+    network."""
 
     def __init__(self, unet: VideoUNet, text_encoder: nn.Module, cond_dim: int, goal_encoder: nn.Module | None = None,
-                 perceiver: nn.Module | None = None):
+                 perceiver: nn.Module | None = None, grounding: nn.Module | None = None):
         super().__init__()
         self.unet = unet
         self.text_encoder = text_encoder
@@ -56,6 +63,8 @@ class ConditionalDenoiser(nn.Module):
             self.goal_encoder = goal_encoder
         if perceiver is not None:
             self.perceiver = perceiver
+        if grounding is not None:
+            self.grounding = grounding
 
 
 def motion_weights(future: Tensor, first_frame: Tensor, strength: float) -> Tensor:
@@ -82,6 +91,8 @@ class VideoWorldModel(nn.Module):
     motion_loss_weight: > 0 weights the loss toward what changes in the plan (`motion_weights`; not in the paper).
     autoencoder: a frozen `FrameAutoencoder` whose latents the U-Net diffuses (its ``in_channels`` are then the
         latent channels); None diffuses pixels, as the paper does.
+    grounding: a `GroundingMap` whose maps fill the U-Net's ``grounding_channels`` (not in the paper); None = none.
+    grounding_loss_weight: the weight of its auxiliary `change_map` loss (0 = the maps learn from denoising only).
     """
 
     def __init__(
@@ -105,6 +116,8 @@ class VideoWorldModel(nn.Module):
         low_res_noise_aug_sample: float = 0.1,
         autoencoder: FrameAutoencoder | None = None,
         motion_loss_weight: float = 0.0,
+        grounding: GroundingMap | None = None,
+        grounding_loss_weight: float = 0.1,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -127,7 +140,14 @@ class VideoWorldModel(nn.Module):
         self.low_res_noise_aug_max = low_res_noise_aug_max
         self.low_res_noise_aug_sample = low_res_noise_aug_sample
         self.scheduler = make_scheduler(num_train_timesteps, prediction_type)
-        self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver)
+        if (grounding.channels if grounding is not None else 0) != unet_config.grounding_channels:
+            raise ValueError(f"The U-Net's grounding_channels ({unet_config.grounding_channels}) must be the grounding "
+                             f"network's channels ({None if grounding is None else grounding.channels}).")
+        if grounding_loss_weight < 0:
+            raise ValueError(f"grounding_loss_weight must be >= 0: got {grounding_loss_weight}.")
+        self.grounding_loss_weight = grounding_loss_weight
+        self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver,
+                                            grounding)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
         if autoencoder is not None:
             if self.is_super_resolution or self.goal_channels:
@@ -206,6 +226,26 @@ class VideoWorldModel(nn.Module):
                     out[b, k] = goals[c.modality][c.row]
         return out
 
+    @property
+    def has_grounding(self) -> bool:
+        return hasattr(self.denoiser, "grounding")
+
+    def grounding_maps(self, condition_lists: list[list[Condition]], tokens: Tensor, mask: Tensor, frame: Tensor,
+                       use_ema: bool = False) -> Tensor | None:
+        """With grounding: per condition slot, its map ``(B, S, G, h, w)`` (zeros for the null and goal slots and for
+        padding); None without. tokens ``(B, S, L, D)``, mask ``(B, S, L)``: the slots' encoded conditions;
+        frame: the current frame ``(B, 3, H, W)`` in pixels, [-1, 1]."""
+        if not self.has_grounding:
+            return None
+        b, slots = tokens.shape[:2]
+        module = self.denoiser.grounding
+        net = (lambda *a: functional_call(module, self.ema.averaged("grounding."), a, strict=False)) if use_ema else module
+        frames = frame[:, None].expand(b, slots, *frame.shape[1:]).reshape(b * slots, *frame.shape[1:])
+        maps = net(frames, tokens.reshape(b * slots, *tokens.shape[2:]), mask.reshape(b * slots, -1))
+        is_language = torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)] for row in condition_lists],
+                                   device=maps.device)
+        return maps.view(b, slots, *maps.shape[1:]) * is_language[:, :, None, None, None].to(maps.dtype)
+
     # ---- training ---------------------------------------------------------------------------------------
     def to_target(self, future: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
         if not self.diffuse_residual:
@@ -248,6 +288,7 @@ class VideoWorldModel(nn.Module):
         """
         rng = rng or random.Random(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
         b, device = future.shape[0], future.device
+        pixel_future, pixel_frame = future, first_frame
         future, first_frame = self._encode(future, first_frame)
         x0 = self.to_target(future, first_frame, low_res)
         noise = torch.randn(x0.shape, generator=generator, device=device)
@@ -259,7 +300,7 @@ class VideoWorldModel(nn.Module):
         if chosen is None:
             chosen = [self.sample_training_conditions(i, c, rng, available, row)
                       for row, (i, c) in enumerate(zip(instructions, components))]
-        averaged = self._composed_prediction(noisy, t, first_frame, chosen, goals, context)
+        averaged, maps = self._composed_prediction(noisy, t, first_frame, chosen, goals, context, pixel_frame=pixel_frame)
 
         target = training_target(self.scheduler, x0, noise, t)
         squared = (averaged - target).pow(2)
@@ -269,13 +310,26 @@ class VideoWorldModel(nn.Module):
         weight = min_snr_weight(self.scheduler, t, self.min_snr_gamma)
         loss = (weight * per_sample).mean()
         info = {"diffusion_loss": loss.item(), "conditions_per_sample": sum(map(len, chosen)) / b}
+        if maps is not None:
+            owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
+            language = torch.tensor([isinstance(s, str) for row in chosen for s in row], device=device)
+            if bool(language.any()):
+                target = change_map(pixel_future, pixel_frame, maps.shape[-1])[owner[language]]  # (M_l, 1, h, w)
+                grounding_loss = F.binary_cross_entropy_with_logits(maps[language, :1], target)
+                info["grounding_loss"] = grounding_loss.item()
+                if self.grounding_loss_weight:
+                    loss = loss + self.grounding_loss_weight * grounding_loss
         if self.goal_modalities:
             info["goal_conditions_per_sample"] = sum(isinstance(s, GoalRef) for row in chosen for s in row) / b
         return loss, info
 
     def _composed_prediction(self, noisy: Tensor, t: Tensor, first_frame: Tensor, chosen: list[list[Condition]],
-                             goals: dict[str, Tensor] | None, context: tuple[Tensor, ...], use_ema: bool = False) -> Tensor:
-        """The network run once per chosen condition (one flat batch of M rows), averaged per sample (eq. 4 / 7)."""
+                             goals: dict[str, Tensor] | None, context: tuple[Tensor, ...], use_ema: bool = False,
+                             pixel_frame: Tensor | None = None) -> tuple[Tensor, Tensor | None]:
+        """The network run once per chosen condition (one flat batch of M rows), averaged per sample (eq. 4 / 7).
+
+        Returns the averaged prediction and, with grounding, the M rows' maps ``(M, G, h, w)`` (else None);
+        pixel_frame: the current frame in pixels (what the grounding network reads; default first_frame)."""
         device = noisy.device
         owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)  # (M,)
         flat = [s for row in chosen for s in row]
@@ -284,9 +338,14 @@ class VideoWorldModel(nn.Module):
         unet = self._ema_unet if use_ema else self.denoiser.unet
         goal_image = self.goal_channel_inputs([[s] for s in flat], goals, first_frame)  # (M, 1, C_g, H, W) or None
         kwargs = {} if goal_image is None else {"goal_image": goal_image[:, 0]}
+        frame = first_frame if pixel_frame is None else pixel_frame
+        maps = self.grounding_maps([[s] for s in flat], tokens, mask, frame[owner], use_ema=use_ema)  # (M, 1, G, h, w)
+        if maps is not None:
+            maps = maps[:, 0]
+            kwargs["grounding"] = maps
         pred = unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0], *(c[owner] for c in context),
                     **kwargs)
-        return average_by_group(pred, owner, is_goal, len(chosen))
+        return average_by_group(pred, owner, is_goal, len(chosen)), maps
 
     @torch.no_grad()
     def denoising_error(self, future: Tensor, first_frame: Tensor, conditions: list[list[Condition]], noise: Tensor,
@@ -303,12 +362,15 @@ class VideoWorldModel(nn.Module):
         """
         if self.is_super_resolution:
             raise ValueError("denoising_error is defined for a base world model, not a super-resolution stage.")
+        pixel_frame = first_frame
         future, first_frame = self._encode(future, first_frame)
         x0 = self.to_target(future, first_frame)
         noisy = self.scheduler.add_noise(x0, noise, timesteps)
-        pred = self._composed_prediction(noisy, timesteps, first_frame, conditions, goals, (), use_ema=use_ema)
+        pred, _ = self._composed_prediction(noisy, timesteps, first_frame, conditions, goals, (), use_ema=use_ema,
+                                            pixel_frame=pixel_frame)
         if guidance_scale != 1.0:
-            null = self._composed_prediction(noisy, timesteps, first_frame, [[None]] * len(conditions), None, (), use_ema=use_ema)
+            null, _ = self._composed_prediction(noisy, timesteps, first_frame, [[None]] * len(conditions), None, (),
+                                                use_ema=use_ema)
             pred = compose_predictions(null, pred[:, None], guidance_scale)  # the sampler's guidance, one composed slot
         return (pred - training_target(self.scheduler, x0, noise, timesteps)).pow(2).flatten(1).mean(1)
 
@@ -338,6 +400,7 @@ class VideoWorldModel(nn.Module):
         use_language=False composes the goal components only; low_res: a super-resolution stage's input.
         """
         modalities = tuple(m for m in self.goal_modalities if goals is not None and m in goals)
+        pixel_frame = first_frame
         if self.is_latent:  # noise, when given, is in the latent shape: `diffused_shape`
             first_frame = self.autoencoder.encode(first_frame)
         conditions = self.sampling_conditions(instructions, components, modalities, use_language)
@@ -349,12 +412,14 @@ class VideoWorldModel(nn.Module):
         c, h, w = first_frame.shape[1:]
         context = self._low_res_context(low_res, self.low_res_noise_aug_sample, generator) if self.is_super_resolution else ()
         goal_image = self.goal_channel_inputs(conditions, goals, first_frame)  # (B, S, C_g, H, W) or None
+        maps = self.grounding_maps(conditions, tokens, token_mask, pixel_frame, use_ema=use_ema)  # (B, S, G, h, w) or None
+        slot_inputs = {name: v for name, v in (("goal_image", goal_image), ("grounding", maps)) if v is not None}
         sampler = VideoSampler(self.scheduler, num_inference_steps, guidance_scale)
         x0 = sampler.sample(
             self._ema_unet if use_ema else self.denoiser.unet,
             first_frame, tokens, token_mask, component_mask,
             shape=(first_frame.shape[0], c, num_frames, h, w), generator=generator, noise=noise, batched=batched,
-            context=context, slot_inputs=None if goal_image is None else {"goal_image": goal_image},
+            context=context, slot_inputs=slot_inputs or None,
         )
         plan = self.from_target(x0, first_frame, low_res)
         if self.is_latent:

@@ -112,6 +112,12 @@ class RoboDreamerConfig(PreTrainedConfig):
     # Not in the paper: > 0 weights the denoising loss toward the positions that change over the plan (the
     # blocks and gripper the instruction decides), e.g. 2.0; 0 is the paper's unweighted loss.
     motion_loss_weight: float = 0.0
+    # Not in the paper: a grounding map per language condition (lerobot_robodreamer.grounding) on the U-Net's input
+    # channels: the current frame, FiLM-modulated by the condition's tokens, down to the U-Net's grid; its first channel
+    # also learns where the plan changes (weight grounding_loss_weight). 0 channels = off, the paper's U-Net.
+    grounding_channels: int = 0
+    grounding_width: int = 32
+    grounding_loss_weight: float = 0.1
     ema_decay: float = 0.995
     sample_with_ema: bool = True
 
@@ -212,6 +218,11 @@ class RoboDreamerConfig(PreTrainedConfig):
         if self.composition not in ("compositional", "monolithic"):
             raise ValueError(f"composition must be 'compositional' or 'monolithic'. Got {self.composition=}.")
         check_text_encoder_fields(self.text_encoder, self.text_encoder_path, self.text_ngrams)
+        if self.grounding_channels < 0 or self.grounding_width < 1 or self.grounding_loss_weight < 0:
+            raise ValueError(
+                "grounding_channels must be >= 0 (0 = off), grounding_width >= 1 and grounding_loss_weight >= 0. Got "
+                f"{self.grounding_channels=}, {self.grounding_width=}, {self.grounding_loss_weight=}."
+            )
         if len(self.attention_levels) != len(self.unet_channels):
             raise ValueError(
                 f"attention_levels needs one flag per U-Net level. Got {self.attention_levels=} and {self.unet_channels=}."

@@ -36,6 +36,7 @@ from torch import Tensor
 
 from lerobot_robodreamer.cascade import check_stage_chain, low_res_condition, refine_plan
 from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
+from lerobot_robodreamer.grounding import GroundingMap
 from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encoder, sketch_to_encoder_input
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
 from lerobot_robodreamer.perceiver import PerceiverResampler
@@ -306,6 +307,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         extra_video_channels=3 if config.is_super_resolution else 0,
         noise_level_conditioning=config.is_super_resolution,
         goal_channels=3 if config.goal_image_channels else 0,  # the sketch enters as 3 channels too (HWC3)
+        grounding_channels=config.grounding_channels,
     )
     text_encoder = make_text_encoder(
         config.text_encoder, config.cond_dim, config.text_encoder_path, config.text_vocab_size, config.text_max_tokens,
@@ -320,6 +322,10 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
     if config.use_perceiver:
         perceiver = PerceiverResampler(config.cond_dim, config.perceiver_latents, config.perceiver_layers,
                                        config.attention_heads)
+    grounding = None
+    if config.grounding_channels:
+        grounding = GroundingMap(config.cond_dim, config.grounding_channels, config.grounding_width,
+                                 downsampling=autoencoder.downsampling if autoencoder is not None else 1)
     world_model = VideoWorldModel(
         unet_config,
         text_encoder,
@@ -340,6 +346,8 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         low_res_noise_aug_max=config.low_res_noise_aug_max,
         low_res_noise_aug_sample=config.low_res_noise_aug_sample,
         autoencoder=autoencoder,
+        grounding=grounding,
+        grounding_loss_weight=config.grounding_loss_weight,
     )
     inverse_dynamics = InverseDynamicsModel(
         state_dim=config.robot_state_feature.shape[0],

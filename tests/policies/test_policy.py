@@ -393,3 +393,14 @@ def test_string_tuple_overrides_of_a_saved_config_parse_like_on_the_training_cli
     assert cfg.super_resolution_paths == ("/a/b", "/c/d")
     quoted = PreTrainedConfig.from_pretrained(tmp_path, cli_overrides=['--goal_modalities=["goal_image"]'])
     assert quoted.goal_modalities == ("goal_image",)
+
+
+def test_grounding_channels_train_and_plan_through_the_policy():
+    policy = make_policy(grounding_channels=2)
+    assert policy.planner.world_model.has_grounding
+    loss, info = policy.forward(training_batch(policy))
+    assert "grounding_loss" in info and torch.isfinite(loss)
+    loss.backward()
+    assert policy.planner.world_model.denoiser.grounding.film.weight.grad is not None
+    policy.eval()
+    assert policy.select_action(observation()).shape == (2, 4)

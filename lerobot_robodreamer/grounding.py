@@ -1,0 +1,65 @@
+"""Grounding maps: one condition's words located in the current frame, on the U-Net's input grid (not in the paper).
+
+Why: a relation ("near blue block") is decided by where a block of some colour is in the current frame. The paper's
+U-Net can read that only through cross-attention at its coarse levels, and on the CPU recipe's budget nothing that
+reached the U-Net as tokens was read: FiLM from the pooled condition, cross-attention at 4 x 4 or 8 x 8, bigrams, any
+loss weighting (docs/results.md). A goal image put on the input channels, spatially aligned, was read at once. So
+`GroundingMap` turns (current frame, one condition's tokens) into a few spatial channels that join the noisy plan
+on the input, one map per condition slot of the composition (zeros for the null condition), so the product of
+experts is unchanged: each component still makes its own prediction, now with a map of where its words point.
+
+The network: a 3 x 3 convolution on the pixel frame, modulated per channel by the condition's pooled tokens (FiLM, as
+RT-1 conditions its image tokens on language), then strided convolutions down to the U-Net's grid. It trains with
+the world model, and its first channel also gets a direct, dense target (`change_map`): where the plan differs from
+the current frame. That target does not need labels, and it ties each colour word to the pixels it names far sooner
+than a denoising loss on a few percent of the frame does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+def change_map(future: Tensor, first_frame: Tensor, size: int) -> Tensor:
+    """Where a plan changes: ``(B, 1, size, size)`` in [0, 1], 1 at the most-changed cell of each sample.
+
+    future: ``(B, C, T, H, W)`` and first_frame ``(B, C, H, W)``, pixels in [-1, 1]. The mean absolute change over
+    channels and frames, averaged over the cells of a ``size x size`` grid, divided by its per-sample maximum.
+    """
+    change = (future - first_frame[:, :, None]).abs().mean(dim=(1, 2))[:, None]  # (B, 1, H, W)
+    cells = F.adaptive_avg_pool2d(change, size)
+    return cells / cells.flatten(1).amax(1).clamp(min=1e-6)[:, None, None, None]
+
+
+class GroundingMap(nn.Module):
+    """forward(frame ``(B, 3, S, S)`` in [-1, 1], tokens ``(B, L, D)``, mask ``(B, L)``) -> ``(B, channels, s, s)``.
+
+    ``s = S / downsampling``; downsampling must be a power of two (1 for a pixel U-Net, the autoencoder's factor for
+    a latent one). Channel 0 is the logit of `change_map`; the others are free features.
+    """
+
+    def __init__(self, cond_dim: int, channels: int = 4, width: int = 32, downsampling: int = 1):
+        super().__init__()
+        steps = int(round(math.log2(downsampling))) if downsampling >= 1 else -1
+        if steps < 0 or 2**steps != downsampling:
+            raise ValueError(f"downsampling must be a power of two >= 1: got {downsampling}.")
+        if channels < 1:
+            raise ValueError(f"A grounding map needs at least one channel: got {channels}.")
+        self.channels = channels
+        self.embed = nn.Conv2d(3, width, 3, padding=1)
+        self.film = nn.Linear(cond_dim, 2 * width)
+        layers: list[nn.Module] = []
+        for _ in range(steps):
+            layers += [nn.SiLU(), nn.Conv2d(width, width, 3, stride=2, padding=1)]
+        layers += [nn.SiLU(), nn.Conv2d(width, width, 3, padding=1), nn.SiLU(), nn.Conv2d(width, channels, 1)]
+        self.head = nn.Sequential(*layers)
+
+    def forward(self, frame: Tensor, tokens: Tensor, mask: Tensor) -> Tensor:
+        mask_f = mask.to(tokens.dtype)[..., None]
+        pooled = (tokens * mask_f).sum(1) / mask_f.sum(1).clamp(min=1.0)  # (B, D)
+        scale, shift = self.film(pooled)[:, :, None, None].chunk(2, dim=1)
+        return self.head(self.embed(frame) * (1 + scale) + shift)  # (B, channels, s, s)

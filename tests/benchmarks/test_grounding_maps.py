@@ -1,0 +1,42 @@
+"""The grounding-map check (benchmarks/tabletop_grounding_maps.py): its geometry, seeds and input errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bench_scripts import load_benchmark
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def maps():
+    return load_benchmark("tabletop_grounding_maps")
+
+
+def test_a_peak_is_near_a_block_within_its_radius_in_cells(maps):
+    # an 8 x 8 grid: cell (5, 2) has its centre at (0.6875, 0.3125)
+    assert maps.near_cells((5, 2), (0.69, 0.31), 8, 0.05)
+    assert maps.near_cells((5, 2), (0.5625, 0.3125), 8, 1.0)  # the next cell to the left
+    assert not maps.near_cells((5, 2), (0.4375, 0.3125), 8, 1.0)  # two cells to the left
+    assert maps.near_cells((5, 2), (0.4375, 0.3125), 8, 2.0)
+
+
+def test_chance_counts_the_cells_a_uniform_peak_could_hit(maps):
+    assert maps.chance((0.5 + 1 / 16, 0.5 + 1 / 16), 8, 1.0) == pytest.approx(9 / 64)  # a 3 x 3 block of cells
+    assert maps.chance((1 / 16, 1 / 16), 8, 1.0) == pytest.approx(4 / 64)  # a corner: 2 x 2
+
+
+def test_seeds_parse_as_a_range_or_a_list(maps):
+    assert maps.parse_seeds("1000-1003") == [1000, 1001, 1002, 1003]
+    assert maps.parse_seeds("7,9") == [7, 9]
+    with pytest.raises(SystemExit, match="--seeds 'x'"):
+        maps.parse_seeds("x")
+
+
+def test_a_checkpoint_without_grounding_is_refused_by_name(maps):
+    monolithic = REPO / "checkpoints" / "monolithic_tabletop_cpu"
+    with pytest.raises(SystemExit, match="has no grounding network"):
+        maps.main(["--checkpoint", str(monolithic), "--instructions", "pick red block", "--seeds", "1000"])

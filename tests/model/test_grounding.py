@@ -1,0 +1,166 @@
+import random
+
+import pytest
+import torch
+
+from lerobot_robodreamer.conditioning import GoalRef
+from lerobot_robodreamer.grounding import GroundingMap, change_map
+from lerobot_robodreamer.text_encoding import HashedWordTextEncoder
+from lerobot_robodreamer.video_unet import VideoUNetConfig
+from lerobot_robodreamer.world_model import VideoWorldModel
+
+INSTRUCTION = "move red block near blue block"
+COMPONENTS = ["move red block", "near blue block"]
+
+
+def make_model(channels: int = 2, **kw) -> VideoWorldModel:
+    torch.manual_seed(0)
+    unet = VideoUNetConfig(channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4,
+                           grounding_channels=channels)
+    grounding = GroundingMap(16, channels, width=8) if channels else None
+    return VideoWorldModel(unet, HashedWordTextEncoder(16, vocab_size=256, max_tokens=8), grounding=grounding, **kw)
+
+
+def test_change_map_marks_the_cell_that_changes():
+    first = torch.zeros(2, 3, 8, 8)
+    future = first[:, :, None].repeat(1, 1, 3, 1, 1)
+    future[0, :, -1, 0:2, 6:8] = 1.0  # sample 0: the top-right 2 x 2 pixels change in the last frame
+    future[1, :, :, 4:8, 0:4] = 0.5  # sample 1: the bottom-left quarter changes in every frame
+    maps = change_map(future, first, 4)
+    assert maps.shape == (2, 1, 4, 4)
+    assert maps[0, 0, 0, 3] == 1 and maps[0].sum() == 1  # one cell, scaled to 1
+    assert maps[1, 0, 2:, :2].eq(1).all() and maps[1, 0, :2].eq(0).all() and maps[1, 0, :, 2:].eq(0).all()
+    assert change_map(first[:, :, None].repeat(1, 1, 2, 1, 1), first, 4).eq(0).all()  # no change: all zero, no NaN
+
+
+def test_grounding_map_reaches_the_unet_grid_and_depends_on_the_words():
+    torch.manual_seed(0)
+    net = GroundingMap(cond_dim=16, channels=3, width=8, downsampling=4)
+    frame = torch.rand(2, 3, 32, 32) * 2 - 1
+    red, blue = torch.randn(1, 4, 16).expand(2, -1, -1), torch.randn(1, 4, 16).expand(2, -1, -1)
+    mask = torch.ones(2, 4, dtype=torch.bool)
+    out = net(frame, red, mask)
+    assert out.shape == (2, 3, 8, 8)
+    assert not torch.allclose(out, net(frame, blue, mask))
+    # masked-out tokens are not read
+    noisy = red.clone()
+    noisy[:, 3] = 100.0
+    mask[:, 3] = False
+    torch.testing.assert_close(net(frame, noisy, mask), net(frame, red[:, :3], mask[:, :3]))
+
+
+@pytest.mark.parametrize("downsampling", [0, 3, 6])
+def test_grounding_map_needs_a_power_of_two(downsampling):
+    with pytest.raises(ValueError, match="power of two"):
+        GroundingMap(16, 2, downsampling=downsampling)
+
+
+def test_world_model_checks_that_the_unet_has_the_grounding_channels():
+    unet = VideoUNetConfig(channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4)
+    with pytest.raises(ValueError, match="grounding_channels"):
+        VideoWorldModel(unet, HashedWordTextEncoder(16, vocab_size=256), grounding=GroundingMap(16, 2))
+
+
+def test_maps_are_zero_for_the_null_and_goal_slots_and_per_slot_for_language():
+    model = make_model()
+    frame = torch.rand(2, 3, 8, 8) * 2 - 1
+    rows = [[None, "move red block", "near blue block"], [None, GoalRef("goal_image", 1)]]
+    tokens, mask = torch.randn(2, 3, 4, 16), torch.ones(2, 3, 4, dtype=torch.bool)  # any tokens: the layout decides
+    maps = model.grounding_maps(rows, tokens, mask, frame)
+    assert maps.shape == (2, 3, 2, 8, 8)
+    assert maps[0, 0].eq(0).all() and maps[1].eq(0).all()  # null, goal and padding slots carry no map
+    assert maps[0, 1].abs().sum() > 0 and not torch.allclose(maps[0, 1], maps[0, 2])
+    assert make_model(channels=0).grounding_maps(rows, tokens, mask, frame) is None
+
+
+def test_loss_adds_the_weighted_change_map_target_and_trains_the_grounding_network():
+    first = torch.rand(2, 3, 8, 8) * 2 - 1
+    future = first[:, :, None].repeat(1, 1, 2, 1, 1)
+    future[:, :, :, :4, :4] = 1.0
+    chosen = [["move red block"], ["near blue block"]]
+    g = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    weighted = make_model(grounding_loss_weight=0.5)
+    loss, info = weighted.loss(future, first, [INSTRUCTION] * 2, [COMPONENTS] * 2, generator=g(), chosen=chosen)
+    assert loss.item() == pytest.approx(info["diffusion_loss"] + 0.5 * info["grounding_loss"], rel=1e-5)
+    loss.backward()
+    assert weighted.denoiser.grounding.film.weight.grad.abs().sum() > 0
+    unweighted = make_model(grounding_loss_weight=0.0)
+    loss0, info0 = unweighted.loss(future, first, [INSTRUCTION] * 2, [COMPONENTS] * 2, generator=g(), chosen=chosen)
+    assert loss0.item() == pytest.approx(info0["diffusion_loss"])
+    assert info0["grounding_loss"] == pytest.approx(info["grounding_loss"])
+    # the null condition alone has no map and so no grounding target
+    _, info_null = weighted.loss(future, first, [INSTRUCTION] * 2, [COMPONENTS] * 2, generator=g(), chosen=[[None], [None]])
+    assert "grounding_loss" not in info_null
+
+
+def scenes(n: int, generator: torch.Generator) -> tuple[torch.Tensor, list]:
+    """n 8 x 8 frames on a grey table with a red and a green 2 x 2 block at random, distinct places."""
+    first = torch.full((n, 3, 8, 8), -0.5)
+    places = []
+    for k in range(n):
+        while True:
+            (r1, c1), (r2, c2) = torch.randint(0, 7, (2, 2), generator=generator).tolist()
+            if abs(r1 - r2) > 2 or abs(c1 - c2) > 2:
+                break
+        first[k, :, r1:r1 + 2, c1:c1 + 2] = torch.tensor([1.0, -1.0, -1.0])[:, None, None]
+        first[k, :, r2:r2 + 2, c2:c2 + 2] = torch.tensor([-1.0, 1.0, -1.0])[:, None, None]
+        places.append(((r1, c1), (r2, c2)))
+    return first, places
+
+
+def test_the_auxiliary_target_ties_each_colour_word_to_its_block():
+    """Trained on where the plan changes (the named block leaves), the map follows the word to its block."""
+    model = make_model(grounding_loss_weight=1.0, condition_dropout_prob=0.0)
+    opt = torch.optim.Adam([*model.denoiser.grounding.parameters(), *model.denoiser.text_encoder.parameters()], lr=1e-2)
+    words = ["move red block", "move green block"]
+    for step in range(200):
+        g = torch.Generator().manual_seed(step)
+        first, places = scenes(8, g)
+        future = first[:, :, None].repeat(1, 1, 2, 1, 1)
+        chosen = [[words[k % 2]] for k in range(8)]
+        for k, ((r1, c1), (r2, c2)) in enumerate(places):
+            r, c = (r1, c1) if k % 2 == 0 else (r2, c2)
+            future[k, :, :, r:r + 2, c:c + 2] = -0.5  # the named block is gone from the plan
+        opt.zero_grad()
+        model.loss(future, first, ["x"] * 8, [words] * 8, generator=g, chosen=chosen)[0].backward()
+        opt.step()
+    first, places = scenes(16, torch.Generator().manual_seed(10_000))
+    rows = [words] * 16
+    with torch.no_grad():
+        tokens, mask = model.encode_conditions(rows)
+        maps = model.grounding_maps(rows, tokens, mask, first)[:, :, 0]  # (16, 2, 8, 8)
+    peaks = maps.flatten(2).argmax(2)  # (16, 2)
+    hits = 0
+    for k, ((r1, c1), (r2, c2)) in enumerate(places):
+        for word, (r, c) in enumerate([(r1, c1), (r2, c2)]):
+            pr, pc = divmod(int(peaks[k, word]), 8)
+            hits += r <= pr <= r + 1 and c <= pc <= c + 1
+    assert hits >= 28  # of 32: each word's map peaks on its own block, not the other one
+
+
+def test_sampling_composes_with_grounding_maps_and_the_ema_weights():
+    model = make_model()
+    with torch.no_grad():  # an untrained U-Net outputs zeros (its last convs start at zero): give it weights that read
+        for name, param in model.denoiser.named_parameters():
+            if name.startswith("unet.") and not param.any():
+                param.normal_(0, 0.1)
+            model.ema.shadow(name).copy_(param)
+    first = torch.rand(1, 3, 8, 8) * 2 - 1
+    noise = torch.randn(1, 3, 2, 8, 8)
+    args = (first, [INSTRUCTION], [COMPONENTS], 2, 2, 2.0)
+    plan = model.sample(*args, noise=noise)
+    assert plan.shape == (1, 3, 2, 8, 8)
+    torch.testing.assert_close(plan, model.sample(*args, noise=noise, batched=False))
+    with torch.no_grad():  # the EMA copy of the grounding network is what sampling reads
+        model.ema.shadow("grounding.embed.weight").mul_(0.0)
+        model.ema.shadow("grounding.embed.bias").add_(5.0)
+    assert not torch.allclose(plan, model.sample(*args, noise=noise))
+
+
+def test_policy_config_rejects_bad_grounding_values():
+    from lerobot_policy_robodreamer import RoboDreamerConfig
+
+    with pytest.raises(ValueError, match="grounding_channels"):
+        RoboDreamerConfig(grounding_channels=-1)
+    with pytest.raises(ValueError, match="grounding_loss_weight"):
+        RoboDreamerConfig(grounding_loss_weight=-0.1)
