@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The full lerobot-eval of a tabletop checkpoint (issue 19): every instruction of test_unseen and test_seen, EPISODES
+# episodes each (seeds from 1000), the same command for every policy type, then one summary with 95 % Wilson intervals
+# in benchmarks/results/full_eval_NAME.json (the eval folders stay under outputs/full_eval/NAME_SET).
+# Usage: bash benchmarks/recipes/full_eval_cpu.sh CHECKPOINT NAME [EPISODES=3]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+CKPT=${1:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
+NAME=${2:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
+EPISODES=${3:-3}
+BIN=.venv/bin
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+mkdir -p outputs/full_eval
+for SET in test_unseen test_seen; do
+  TASKS=$($BIN/python -c "from lerobot_robodreamer.envs.split import load_split; print(','.join(load_split()['$SET']))")
+  rm -rf "outputs/full_eval/${NAME}_$SET"
+  $BIN/lerobot-eval --policy.path="$CKPT" --policy.device=cpu --env.type=robodreamer_tabletop --env.task="$TASKS" \
+    --eval.n_episodes="$EPISODES" --eval.batch_size=1 --eval.use_async_envs=false --seed=1000 \
+    --env.reward_type=progress --output_dir="outputs/full_eval/${NAME}_$SET" > "outputs/full_eval/${NAME}_$SET.log" 2>&1
+done
+$BIN/python - "$CKPT" "$NAME" "$EPISODES" <<'PY'
+import importlib.util, json, sys
+from pathlib import Path
+ckpt, name, episodes = sys.argv[1], sys.argv[2], int(sys.argv[3])
+spec = importlib.util.spec_from_file_location("tabletop_results", "benchmarks/tabletop_results.py")
+results = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(results)
+report = {"command": f"bash benchmarks/recipes/full_eval_cpu.sh {ckpt} {name} {episodes}", "checkpoint": ckpt,
+          "episodes_per_instruction": episodes, "seed": 1000}
+for split in ("test_unseen", "test_seen"):
+    info = json.loads(Path(f"outputs/full_eval/{name}_{split}/eval_info.json").read_text())
+    per_task = {t["task_group"]: t["metrics"] for t in info["per_task"]}  # one task group per instruction
+    successes = sum(sum(map(bool, m["successes"])) for m in per_task.values())
+    n = sum(len(m["successes"]) for m in per_task.values())
+    report[split] = {"success": results.rate(successes, n), "progress": info["overall"]["avg_max_reward"],
+                     "eval_ep_s": info["overall"]["eval_ep_s"], "instructions": len(per_task),
+                     "succeeded": {t: sum(map(bool, m["successes"])) for t, m in per_task.items() if any(m["successes"])}}
+    print(name, split, f"{successes}/{n}", f"progress {report[split]['progress']:.3f}", report[split]["succeeded"])
+out = Path(f"benchmarks/results/full_eval_{name}.json")
+out.write_text(json.dumps(report, indent=2) + "\n")
+PY

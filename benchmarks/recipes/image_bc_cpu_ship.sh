@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Ship the Image-BC run of benchmarks/recipes/image_bc_cpu.sh as checkpoints/image_bc_tabletop_cpu: its last checkpoint,
+# its training log and the same lerobot-eval as the other shipped checkpoints (8 unseen instructions x 2, seed 1000).
+# Usage: bash benchmarks/recipes/image_bc_cpu_ship.sh OUT [NAME=image_bc_tabletop_cpu]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+OUT=${1:?usage: image_bc_cpu_ship.sh OUT [NAME]}
+NAME=${2:-image_bc_tabletop_cpu}
+BIN=.venv/bin
+DEST=checkpoints/$NAME
+SRC="$OUT/train/checkpoints/last/pretrained_model"
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+test -f "$SRC/model.safetensors" || { echo "missing $SRC/model.safetensors: run image_bc_cpu.sh first" >&2; exit 2; }
+mkdir -p "$DEST"
+cp "$SRC"/*.json "$SRC"/*.safetensors "$DEST/"
+{ echo "# Image-BC: benchmarks/recipes/image_bc_cpu.sh $OUT (lerobot-train, whole network)"
+  tr '\r' '\n' < "$OUT/train.log" | grep -v '^ *Training:' | sed -n 's/.*\(INFO.*\)/\1/p'; } > "$DEST/training_log.txt"
+sed -i "s#$PWD/##g" "$DEST/train_config.json"
+$BIN/python -c "import json, sys; p = sys.argv[1]; c = json.load(open(p)); c.update(pretrained_path=None); open(p, 'w').write(json.dumps(c, indent=4) + '\n')" "$DEST/config.json"
+TASKS=$($BIN/python -c "import importlib.util as u; s=u.spec_from_file_location('t','benchmarks/tabletop_results.py'); m=u.module_from_spec(s); s.loader.exec_module(m); print(','.join(m.eval_instructions(m.load_recipe('cpu'), 'test_unseen')))")
+rm -rf "$OUT/eval_unseen"
+$BIN/lerobot-eval --policy.path=$DEST --policy.device=cpu --env.type=robodreamer_tabletop --env.task="$TASKS" \
+  --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false --output_dir="$OUT/eval_unseen" --seed=1000 \
+  --env.reward_type=progress
+sed "s#$PWD/##g" "$OUT/eval_unseen/eval_info.json" > "$DEST/eval_info.json"
