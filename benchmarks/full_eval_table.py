@@ -55,7 +55,9 @@ def claims(reports: dict[str, dict]) -> list[str]:
     """The paper's test_unseen claims, as measured on these reports (only those whose rows are present)."""
     rate = {n: r["test_unseen"]["success"]["rate"] for n, r in reports.items()}
     ci = {n: r["test_unseen"]["success"]["ci95"] for n, r in reports.items()}
-    apart = lambda a, b: "the 95 % intervals overlap" if ci[a][0] <= ci[b][1] and ci[b][0] <= ci[a][1] else "the 95 % intervals are apart"
+    # A point estimate that holds while the intervals overlap is no measured difference: say both.
+    apart = lambda a, b: ("the 95 % intervals overlap: not a measured difference"
+                          if ci[a][0] <= ci[b][1] and ci[b][0] <= ci[a][1] else "the 95 % intervals are apart")
     out = []
     composed = rate.get("robodreamer_tabletop_cpu")
     if composed is None:
@@ -64,12 +66,12 @@ def claims(reports: dict[str, dict]) -> list[str]:
         mono = rate["monolithic_tabletop_cpu"]
         ratio = "undefined (monolithic 0 %)" if mono == 0 else f"{composed / mono:.2f}x"
         holds = composed >= 1.3 * mono and composed > 0
-        out.append(f"composed >= 1.3 x monolithic on test_unseen: {'holds' if holds else 'does not hold'} "
+        out.append(f"composed >= 1.3 x monolithic on test_unseen: point estimate {'holds' if holds else 'does not hold'} "
                    f"({100 * composed:.1f} % vs {100 * mono:.1f} %, ratio {ratio}; "
                    f"{apart('robodreamer_tabletop_cpu', 'monolithic_tabletop_cpu')})")
     if "image_bc_tabletop_cpu" in rate:
         bc = rate["image_bc_tabletop_cpu"]
-        out.append(f"composed > Image-BC on test_unseen: {'holds' if composed > bc else 'does not hold'} "
+        out.append(f"composed > Image-BC on test_unseen: point estimate {'holds' if composed > bc else 'does not hold'} "
                    f"({100 * composed:.1f} % vs {100 * bc:.1f} %; {apart('robodreamer_tabletop_cpu', 'image_bc_tabletop_cpu')})")
     return out
 

@@ -37,9 +37,9 @@ def test_claims_are_reported_as_measured_even_when_they_fail(table, tmp_path):
     write(tmp_path, "monolithic_tabletop_cpu", (0, 93), (3, 96))
     write(tmp_path, "image_bc_tabletop_cpu", (30, 93), (20, 96))
     lines = table.claims(table.load_reports(tmp_path))
-    assert lines[0].startswith("composed >= 1.3 x monolithic on test_unseen: holds") and "undefined" in lines[0]
-    assert lines[0].endswith("the 95 % intervals overlap)")
-    assert lines[1].startswith("composed > Image-BC on test_unseen: does not hold")
+    assert lines[0].startswith("composed >= 1.3 x monolithic on test_unseen: point estimate holds") and "undefined" in lines[0]
+    assert lines[0].endswith("the 95 % intervals overlap: not a measured difference)")
+    assert lines[1].startswith("composed > Image-BC on test_unseen: point estimate does not hold")
     assert lines[1].endswith("the 95 % intervals are apart)")
     write(tmp_path, "monolithic_tabletop_cpu", (1, 93), (3, 96))  # equal rates: 1.0x < 1.3x
     assert "does not hold" in table.claims(table.load_reports(tmp_path))[0]
