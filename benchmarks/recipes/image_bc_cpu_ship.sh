@@ -13,8 +13,8 @@ export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_TH
 test -f "$SRC/model.safetensors" || { echo "missing $SRC/model.safetensors: run image_bc_cpu.sh first" >&2; exit 2; }
 mkdir -p "$DEST"
 cp "$SRC"/*.json "$SRC"/*.safetensors "$DEST/"
-{ echo "# Image-BC: benchmarks/recipes/image_bc_cpu.sh $OUT (lerobot-train, whole network)"
-  tr '\r' '\n' < "$OUT/train.log" | grep -v '^ *Training:' | sed -n 's/.*\(INFO.*\)/\1/p'; } > "$DEST/training_log.txt"
+{ echo "# Image-BC: benchmarks/recipes/image_bc_cpu.sh $OUT STEPS SEED SAVE (lerobot-train, whole network; steps and seed in train_config.json)"
+  tr '\r' '\n' < "$OUT/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > "$DEST/training_log.txt"  # a loss line shares its line with a progress bar
 sed -i "s#$PWD/##g" "$DEST/train_config.json"
 $BIN/python -c "import json, sys; p = sys.argv[1]; c = json.load(open(p)); c.update(pretrained_path=None); open(p, 'w').write(json.dumps(c, indent=4) + '\n')" "$DEST/config.json"
 TASKS=$($BIN/python -c "import importlib.util as u; s=u.spec_from_file_location('t','benchmarks/tabletop_results.py'); m=u.module_from_spec(s); s.loader.exec_module(m); print(','.join(m.eval_instructions(m.load_recipe('cpu'), 'test_unseen')))")

@@ -13,9 +13,10 @@ import torch
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
 ALL_SHIPPED = [SHIPPED, REPO / "checkpoints" / "monolithic_tabletop_cpu"]  # the composed model and its baseline
+IMAGE_BC = REPO / "checkpoints" / "image_bc_tabletop_cpu"  # the paper's Image-BC row, at an equal wall-clock budget
 
 
-@pytest.mark.parametrize("ckpt", ALL_SHIPPED, ids=lambda p: p.name)
+@pytest.mark.parametrize("ckpt", [*ALL_SHIPPED, IMAGE_BC], ids=lambda p: p.name)
 def test_the_shipped_checkpoint_is_small_and_complete(ckpt):
     files = {p.name for p in ckpt.iterdir()}
     assert {"config.json", "model.safetensors", "train_config.json", "training_log.txt", "eval_info.json"} <= files
@@ -58,4 +59,26 @@ def test_the_shipped_checkpoint_loads_strictly_and_plans_on_the_tabletop(ckpt):
     assert actions[0].shape == (1, env.action_space.shape[0])
     assert torch.isfinite(actions[0]).all() and torch.equal(actions[0], actions[1])
     obs, *_ = env.step(np.clip(actions[0][0].numpy(), -1, 1))
+    env.close()
+
+
+def test_the_shipped_image_bc_checkpoint_loads_strictly_and_acts_on_the_tabletop():
+    import lerobot_policy_robodreamer  # noqa: F401
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_policy_robodreamer import ImageBCPolicy
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    policy = ImageBCPolicy.from_pretrained(IMAGE_BC, strict=True).eval()
+    assert policy.config.type == "robodreamer_image_bc"
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(IMAGE_BC))
+    text = "move red block near yellow block"
+    env = RoboDreamerTabletopEnv(task=text, image_size=policy.config.image_features[policy.config.camera_key].shape[-1])
+    obs, _ = env.reset(seed=0)
+    batch = {policy.config.camera_key: torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255,
+             "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text}
+    policy.reset()
+    action = post(policy.select_action(pre(dict(batch))))
+    assert action.shape == (1, env.action_space.shape[0]) and torch.isfinite(action).all()
+    env.step(np.clip(action[0].numpy(), -1, 1))
     env.close()
