@@ -268,18 +268,16 @@ class VideoUNet(nn.Module):
                     f"{None if extra_video is None else tuple(extra_video.shape)}."
                 )
             inputs.append(extra_video)
-        if self.cfg.goal_channels:
-            if goal_image is None:
-                goal_image = noisy.new_zeros(b, self.cfg.goal_channels, h, w)
-            if goal_image.shape != (b, self.cfg.goal_channels, h, w):
-                raise ValueError(f"goal_image must be {(b, self.cfg.goal_channels, h, w)}: got {tuple(goal_image.shape)}.")
-            inputs.append(goal_image[:, :, None].expand(-1, -1, t, -1, -1))
-        if self.cfg.grounding_channels:
-            if grounding is None:
-                grounding = noisy.new_zeros(b, self.cfg.grounding_channels, h, w)
-            if grounding.shape != (b, self.cfg.grounding_channels, h, w):
-                raise ValueError(f"grounding must be {(b, self.cfg.grounding_channels, h, w)}: got {tuple(grounding.shape)}.")
-            inputs.append(grounding[:, :, None].expand(-1, -1, t, -1, -1))
+        # per-condition images aligned with the frame (None = zeros: a condition without one), on every frame
+        for name, value, channels in (("goal_image", goal_image, self.cfg.goal_channels),
+                                      ("grounding", grounding, self.cfg.grounding_channels)):
+            if not channels:
+                continue
+            if value is None:
+                value = noisy.new_zeros(b, channels, h, w)
+            if value.shape != (b, channels, h, w):
+                raise ValueError(f"{name} must be {(b, channels, h, w)}: got {tuple(value.shape)}.")
+            inputs.append(value[:, :, None].expand(-1, -1, t, -1, -1))
         x = torch.cat(inputs, dim=1)  # (B, 2C [+ C_extra], T, H, W)
         x = self.stem(x)
         # 3. down

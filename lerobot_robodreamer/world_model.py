@@ -370,7 +370,7 @@ class VideoWorldModel(nn.Module):
                                             pixel_frame=pixel_frame)
         if guidance_scale != 1.0:
             null, _ = self._composed_prediction(noisy, timesteps, first_frame, [[None]] * len(conditions), None, (),
-                                                use_ema=use_ema)
+                                                use_ema=use_ema, pixel_frame=pixel_frame)
             pred = compose_predictions(null, pred[:, None], guidance_scale)  # the sampler's guidance, one composed slot
         return (pred - training_target(self.scheduler, x0, noise, timesteps)).pow(2).flatten(1).mean(1)
 

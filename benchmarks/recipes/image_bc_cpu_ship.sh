@@ -13,7 +13,8 @@ export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_TH
 test -f "$SRC/model.safetensors" || { echo "missing $SRC/model.safetensors: run image_bc_cpu.sh first" >&2; exit 2; }
 mkdir -p "$DEST"
 cp "$SRC"/*.json "$SRC"/*.safetensors "$DEST/"
-{ echo "# Image-BC: benchmarks/recipes/image_bc_cpu.sh $OUT STEPS SEED SAVE (lerobot-train, whole network; steps and seed in train_config.json)"
+RUN=$($BIN/python -c "import json, sys; c = json.load(open(sys.argv[1])); print(c['steps'], c['seed'], c['save_freq'])" "$SRC/train_config.json")
+{ echo "# Image-BC: bash benchmarks/recipes/image_bc_cpu.sh $OUT $RUN (lerobot-train, whole network)"
   tr '\r' '\n' < "$OUT/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > "$DEST/training_log.txt"  # a loss line shares its line with a progress bar
 sed -i "s#$PWD/##g" "$DEST/train_config.json"
 $BIN/python -c "import json, sys; p = sys.argv[1]; c = json.load(open(p)); c.update(pretrained_path=None); open(p, 'w').write(json.dumps(c, indent=4) + '\n')" "$DEST/config.json"

@@ -164,3 +164,22 @@ def test_policy_config_rejects_bad_grounding_values():
         RoboDreamerConfig(grounding_channels=-1)
     with pytest.raises(ValueError, match="grounding_loss_weight"):
         RoboDreamerConfig(grounding_loss_weight=-0.1)
+
+
+def test_a_latent_world_model_grounds_its_conditions_in_pixels_also_for_the_guidance_null_pass():
+    from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
+
+    torch.manual_seed(0)
+    autoencoder = FrameAutoencoder((8, 8), 4, 16)
+    autoencoder.is_trained.fill_(True)  # random weights suffice: only the shapes the grounding network reads matter
+    unet = VideoUNetConfig(in_channels=4, channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4,
+                           grounding_channels=2)
+    model = VideoWorldModel(unet, HashedWordTextEncoder(16, vocab_size=256, max_tokens=8), autoencoder=autoencoder,
+                            grounding=GroundingMap(16, 2, width=8, downsampling=autoencoder.downsampling))
+    first = torch.rand(2, 3, 16, 16) * 2 - 1
+    future = torch.rand(2, 3, 2, 16, 16) * 2 - 1
+    noise = torch.randn(2, 4, 2, 16 // autoencoder.downsampling, 16 // autoencoder.downsampling)
+    conditions = [COMPONENTS, COMPONENTS[:1]]
+    # guidance != 1 adds a pass with the null condition: its maps are zeros, read from the pixel frame like the others
+    error = model.denoising_error(future, first, conditions, noise, torch.tensor([1, 50]), guidance_scale=3.0)
+    assert error.shape == (2,) and torch.isfinite(error).all()
