@@ -13,6 +13,12 @@ RT-1 conditions its image tokens on language), then strided convolutions down to
 the world model, and its first channel also gets a direct, dense target (`change_map`): where the plan differs from
 the current frame. That target does not need labels, and it ties each colour word to the pixels it names far sooner
 than a denoising loss on a few percent of the frame does.
+
+The change map holds both where the moved object was and where it goes, and a relation phrase names only the
+second. `role_target` (``grounding_target="roles"``) gives each component the part it names instead: the first
+parsed component (the verb phrase, "move red block") the object's departure, a later one (the relation, "near blue
+block") its arrival, the whole sentence the change map. Objects are told from the background by saturation (the
+tabletop's blocks are saturated, its table, bowl and gripper grey), so this target is for scenes like that one.
 """
 
 from __future__ import annotations
@@ -33,6 +39,60 @@ def change_map(future: Tensor, first_frame: Tensor, size: int) -> Tensor:
     change = (future - first_frame[:, :, None]).abs().mean(dim=(1, 2))[:, None]  # (B, 1, H, W)
     cells = F.adaptive_avg_pool2d(change, size)
     return cells / cells.flatten(1).amax(1).clamp(min=1e-6)[:, None, None, None]
+
+
+GROUNDING_TARGETS = ("change", "roles")
+OBJECT_SATURATION = 0.25  # max - min of RGB in [0, 1]: above it a pixel belongs to a coloured object
+
+
+def _cells(mask: Tensor, size: int) -> Tensor:
+    cells = F.adaptive_avg_pool2d(mask, size)
+    return cells / cells.flatten(1).amax(1).clamp(min=1e-6)[:, None, None, None]
+
+
+def object_mask(frame: Tensor) -> Tensor:
+    """``(B, 3, H, W)`` in [-1, 1] -> ``(B, 1, H, W)``: 1 where the pixel is saturated (a coloured object)."""
+    rgb = (frame + 1) / 2
+    return ((rgb.amax(1, keepdim=True) - rgb.amin(1, keepdim=True)) > OBJECT_SATURATION).to(frame.dtype)
+
+
+def departure_and_arrival_maps(future: Tensor, first_frame: Tensor, size: int) -> tuple[Tensor, Tensor]:
+    """Where an object leaves and where one arrives over a plan: two ``(B, 1, size, size)`` maps in [0, 1].
+
+    Departure: object pixels of the current frame that the plan's last frame no longer has; arrival: the reverse.
+    Each is normalised to 1 at its peak cell; a sample where nothing leaves (or arrives) gets its `change_map`.
+    future ``(B, C, T, H, W)``, first_frame ``(B, C, H, W)``, pixels in [-1, 1]."""
+    before, after = object_mask(first_frame), object_mask(future[:, :, -1])
+    changed = change_map(future, first_frame, size)
+    maps = []
+    for mask in (before * (1 - after), after * (1 - before)):
+        empty = (mask.flatten(1).amax(1) == 0)[:, None, None, None]
+        maps.append(torch.where(empty, changed, _cells(mask, size)))
+    return maps[0], maps[1]
+
+
+def role_target(future: Tensor, first_frame: Tensor, size: int, roles: list[str]) -> Tensor:
+    """The grounding target of each condition ``(N, 1, size, size)``, one row per entry of ``roles``.
+
+    future / first_frame: one row per condition (the clip it conditions); roles: "change" (the whole sentence, or
+    `grounding_target="change"`), "departure" (the verb phrase) or "arrival" (a relation phrase)."""
+    unknown = set(roles) - {"change", "departure", "arrival"}
+    if unknown:
+        raise ValueError(f"Unknown grounding roles {sorted(unknown)}: expected 'change', 'departure' or 'arrival'.")
+    changed = change_map(future, first_frame, size)
+    if set(roles) == {"change"}:
+        return changed
+    departure, arrival = departure_and_arrival_maps(future, first_frame, size)
+    pick = {"change": changed, "departure": departure, "arrival": arrival}
+    return torch.stack([pick[r][i] for i, r in enumerate(roles)])
+
+
+def condition_role(condition: str, instruction: str, components: list[str]) -> str:
+    """A language condition's grounding role: the whole sentence (or a one-component instruction) "change", the
+    first parsed component (the verb phrase) "departure", a later one (a relation) "arrival"."""
+    if condition == instruction or len(components) < 2 or condition not in components:
+        return "change"
+    return "departure" if condition == components[0] else "arrival"
 
 
 class GroundingMap(nn.Module):

@@ -40,7 +40,7 @@ from lerobot_robodreamer.conditioning import Condition, ConditionSampling, GoalR
 from lerobot_robodreamer.diffusion import VideoSampler, make_scheduler, min_snr_weight, training_target
 from lerobot_robodreamer.ema import ExponentialMovingAverage
 from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
-from lerobot_robodreamer.grounding import GroundingMap, change_map
+from lerobot_robodreamer.grounding import GROUNDING_TARGETS, GroundingMap, condition_role, role_target
 from lerobot_robodreamer.guidance import compose_predictions
 from lerobot_robodreamer.video_unet import VideoUNet, VideoUNetConfig
 
@@ -93,6 +93,8 @@ class VideoWorldModel(nn.Module):
         latent channels); None diffuses pixels, as the paper does.
     grounding: a `GroundingMap` whose maps fill the U-Net's ``grounding_channels`` (not in the paper); None = none.
     grounding_loss_weight: the weight of its auxiliary `change_map` loss (0 = the maps learn from denoising only).
+    grounding_target: "change" (every language condition learns the plan's change map) or "roles" (the verb phrase
+        learns where the object leaves, a relation where it arrives: `grounding.role_target`).
     """
 
     def __init__(
@@ -118,6 +120,7 @@ class VideoWorldModel(nn.Module):
         motion_loss_weight: float = 0.0,
         grounding: GroundingMap | None = None,
         grounding_loss_weight: float = 0.1,
+        grounding_target: str = "change",
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -146,6 +149,9 @@ class VideoWorldModel(nn.Module):
         if grounding_loss_weight < 0:
             raise ValueError(f"grounding_loss_weight must be >= 0: got {grounding_loss_weight}.")
         self.grounding_loss_weight = grounding_loss_weight
+        if grounding_target not in GROUNDING_TARGETS:
+            raise ValueError(f"grounding_target must be one of {GROUNDING_TARGETS}: got {grounding_target!r}.")
+        self.grounding_target = grounding_target
         self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver,
                                             grounding)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
@@ -314,7 +320,10 @@ class VideoWorldModel(nn.Module):
             owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
             language = torch.tensor([isinstance(s, str) for row in chosen for s in row], device=device)
             if bool(language.any()):
-                target = change_map(pixel_future, pixel_frame, maps.shape[-1])[owner[language]]  # (M_l, 1, h, w)
+                rows = owner[language]
+                roles = ["change" if self.grounding_target == "change" else condition_role(s, instructions[k], components[k])
+                         for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
+                target = role_target(pixel_future[rows], pixel_frame[rows], maps.shape[-1], roles)  # (M_l, 1, h, w)
                 grounding_loss = F.binary_cross_entropy_with_logits(maps[language, :1], target)
                 info["grounding_loss"] = grounding_loss.item()
                 if self.grounding_loss_weight:

@@ -118,6 +118,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     grounding_channels: int = 0
     grounding_width: int = 32
     grounding_loss_weight: float = 0.1
+    # "roles" (not in the paper): the verb phrase's map learns where the object leaves, a relation's where it arrives,
+    # instead of every condition learning the whole change map ("change").
+    grounding_target: str = "change"
     ema_decay: float = 0.995
     sample_with_ema: bool = True
 
@@ -223,6 +226,8 @@ class RoboDreamerConfig(PreTrainedConfig):
                 "grounding_channels must be >= 0 (0 = off), grounding_width >= 1 and grounding_loss_weight >= 0. Got "
                 f"{self.grounding_channels=}, {self.grounding_width=}, {self.grounding_loss_weight=}."
             )
+        if self.grounding_target not in ("change", "roles"):
+            raise ValueError(f"grounding_target must be 'change' or 'roles'. Got {self.grounding_target=}.")
         if len(self.attention_levels) != len(self.unet_channels):
             raise ValueError(
                 f"attention_levels needs one flag per U-Net level. Got {self.attention_levels=} and {self.unet_channels=}."

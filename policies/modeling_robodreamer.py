@@ -348,6 +348,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         autoencoder=autoencoder,
         grounding=grounding,
         grounding_loss_weight=config.grounding_loss_weight,
+        grounding_target=config.grounding_target,
     )
     inverse_dynamics = InverseDynamicsModel(
         state_dim=config.robot_state_feature.shape[0],

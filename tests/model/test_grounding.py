@@ -4,7 +4,13 @@ import pytest
 import torch
 
 from lerobot_robodreamer.conditioning import GoalRef
-from lerobot_robodreamer.grounding import GroundingMap, change_map
+from lerobot_robodreamer.grounding import (
+    GroundingMap,
+    change_map,
+    condition_role,
+    departure_and_arrival_maps,
+    role_target,
+)
 from lerobot_robodreamer.text_encoding import HashedWordTextEncoder
 from lerobot_robodreamer.video_unet import VideoUNetConfig
 from lerobot_robodreamer.world_model import VideoWorldModel
@@ -164,6 +170,8 @@ def test_policy_config_rejects_bad_grounding_values():
         RoboDreamerConfig(grounding_channels=-1)
     with pytest.raises(ValueError, match="grounding_loss_weight"):
         RoboDreamerConfig(grounding_loss_weight=-0.1)
+    with pytest.raises(ValueError, match="grounding_target"):
+        RoboDreamerConfig(grounding_target="destination")
 
 
 def test_a_latent_world_model_grounds_its_conditions_in_pixels_also_for_the_guidance_null_pass():
@@ -183,3 +191,63 @@ def test_a_latent_world_model_grounds_its_conditions_in_pixels_also_for_the_guid
     # guidance != 1 adds a pass with the null condition: its maps are zeros, read from the pixel frame like the others
     error = model.denoising_error(future, first, conditions, noise, torch.tensor([1, 50]), guidance_scale=3.0)
     assert error.shape == (2,) and torch.isfinite(error).all()
+
+
+def moved_block_clip() -> tuple[torch.Tensor, torch.Tensor]:
+    """A 16 x 16 grey table: a red 4 x 4 block goes from the top-left to the bottom-right cell of a 4 x 4 grid,
+    and a grey gripper (unsaturated) goes from the top-right to the bottom-left one."""
+    first = torch.full((1, 3, 16, 16), -0.2)
+    first[0, :, 0:4, 0:4] = torch.tensor([1.0, -1.0, -1.0])[:, None, None]
+    first[0, :, 0:4, 12:16] = 0.6
+    future = torch.full((1, 3, 2, 16, 16), -0.2)
+    future[0, :, :, 12:16, 12:16] = torch.tensor([1.0, -1.0, -1.0])[:, None, None, None]
+    future[0, :, :, 12:16, 0:4] = 0.6
+    return future, first
+
+
+def test_departure_and_arrival_maps_mark_where_the_object_leaves_and_where_it_arrives():
+    future, first = moved_block_clip()
+    departure, arrival = departure_and_arrival_maps(future, first, 4)
+    assert divmod(int(departure.flatten().argmax()), 4) == (0, 0)
+    assert divmod(int(arrival.flatten().argmax()), 4) == (3, 3)
+    assert departure[0, 0, 3, 3] == 0 and arrival[0, 0, 0, 0] == 0
+    assert departure[0, 0, 0, 3] == 0 and arrival[0, 0, 3, 0] == 0  # the grey gripper is not an object
+    changed = change_map(future, first, 4)
+    assert (changed[0, 0] > 0.5).sum() == 4  # the change map holds both places and both gripper places
+    # nothing saturated moves: both fall back to the change map
+    still = first[:, :, None].repeat(1, 1, 2, 1, 1)
+    still[0, :, :, 12:16, 0:4] = 0.6
+    d, a = departure_and_arrival_maps(still, first, 4)
+    assert torch.equal(d, change_map(still, first, 4)) and torch.equal(a, d)
+
+
+def test_each_component_gets_the_grounding_role_it_names():
+    assert condition_role("move red block", INSTRUCTION, COMPONENTS) == "departure"
+    assert condition_role("near blue block", INSTRUCTION, COMPONENTS) == "arrival"
+    assert condition_role(INSTRUCTION, INSTRUCTION, COMPONENTS) == "change"
+    assert condition_role("pick red block", "pick red block", ["pick red block"]) == "change"
+    with pytest.raises(ValueError, match="Unknown grounding roles"):
+        role_target(*moved_block_clip(), 4, ["destination"])
+
+
+@pytest.mark.parametrize("target, role", [("change", "change"), ("roles", "departure"), ("roles", "arrival")])
+def test_the_loss_trains_each_condition_on_its_roles_target(target, role):
+    future, first = moved_block_clip()
+    condition = {"change": "move red block", "departure": "move red block", "arrival": "near blue block"}[role]
+    model = make_model(grounding_loss_weight=1.0, grounding_target=target)
+    chosen = [[condition]]
+    _, info = model.loss(future, first, [INSTRUCTION], [COMPONENTS], generator=torch.Generator().manual_seed(0),
+                         chosen=chosen)
+    with torch.no_grad():
+        tokens, mask = model.encode_conditions(chosen)
+        logits = model.grounding_maps(chosen, tokens, mask, first)[:, 0, :1]
+    expected = role_target(future, first, logits.shape[-1], [role])
+    other = role_target(future, first, logits.shape[-1], ["arrival" if role != "arrival" else "departure"])
+    bce = torch.nn.functional.binary_cross_entropy_with_logits
+    assert info["grounding_loss"] == pytest.approx(bce(logits, expected).item(), rel=1e-5)
+    assert info["grounding_loss"] != pytest.approx(bce(logits, other).item(), rel=1e-5)  # not the other role's
+
+
+def test_an_unknown_grounding_target_is_refused():
+    with pytest.raises(ValueError, match="grounding_target must be one of"):
+        make_model(grounding_target="destination")
