@@ -11,7 +11,9 @@ colour detector's centroids (`envs.alignment.detect`):
 - ``swapped_verb_at_its_block``: the same verb phrase with another colour of the scene ("move green block") peaks
   within one cell of that block. With the first, this says the map follows the word, not just any block;
 - ``relation_near_reference``: the relation phrase ("near blue block") peaks within two cells of the reference
-  block (the destination is next to it).
+  block (the destination is next to it);
+- ``relation_at_destination``: the relation phrase peaks within one cell of where the named block ends in the
+  expert's goal frame (`env.render_goal`): what ``grounding_target=roles`` trains a relation's map to show.
 
 ``chance`` gives the rate a peak drawn uniformly over the grid would have for each test, on the same episodes.
 """
@@ -27,7 +29,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tabletop_plan_alignment import load_policy, parse_instructions  # noqa: E402
 
-TESTS = ("verb_at_named_block", "swapped_verb_at_its_block", "relation_near_reference")
+TESTS = ("verb_at_named_block", "swapped_verb_at_its_block", "relation_near_reference", "relation_at_destination")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -99,6 +101,11 @@ def score_checkpoint(checkpoint: Path, texts: list[str], seeds: list[int]) -> di
                 if target is not None:
                     hits[name].append(near_cells(peak, target.xy, grid, radius))
                     chances[name].append(chance(target.xy, grid, radius))
+                if name == TESTS[2]:
+                    destination = detect(np.asarray(env.render_goal(), dtype=np.uint8)).get(ins.obj)
+                    if destination is not None:
+                        hits[TESTS[3]].append(near_cells(peak, destination.xy, grid, 1.0))
+                        chances[TESTS[3]].append(chance(destination.xy, grid, 1.0))
     return {name: {"hits": int(sum(hits[name])), "episodes": len(hits[name]),
                    "rate": sum(hits[name]) / max(len(hits[name]), 1),
                    "chance": float(np.mean(chances[name])) if chances[name] else None} for name in TESTS}

@@ -178,7 +178,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         ``--policy.path=<checkpoint> --policy.train_parts=[<part>]`` with overrides that change that part's shapes:
         - the inverse dynamics at a new plan layout (``--policy.frame_stride=4``: its action head's last layer);
         - a new world model (e.g. ``--policy.latent_world_model=true``), keeping the checkpoint's inverse dynamics.
-        The checkpoint's tensors that fit are loaded; those of another shape start from their initialisation,
+        The checkpoint's tensors that fit are loaded; a weight that only gained input channels keeps its trained
+        ones and starts the new ones at zero; other tensors of another shape start from their initialisation,
         with a warning naming them. A shape mismatch in a part the stage does not train is an error naming the
         tensors. Tensors the checkpoint lacks (a new autoencoder) keep what the config built.
         """
@@ -200,12 +201,21 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 + f". Only a part this stage trains may change shape (train_parts={list(model.config.train_parts)}), "
                 "e.g. --policy.train_parts=[inverse_dynamics] with a new frame_stride."
             )
-        state = {k: v for k, v in load_file(model_file, device="cpu").items() if k not in mismatched and k in expected}
+        loaded = load_file(model_file, device="cpu")
+        state = {k: v for k, v in loaded.items() if k not in mismatched and k in expected}
+        widened = [k for k in mismatched if _has_more_input_channels(loaded[k], expected[k])]
+        for k in widened:
+            # More input channels (e.g. grounding_channels, appended last): the trained weights keep the old
+            # channels and the new ones start at zero, so the stage starts from the checkpoint's function.
+            state[k] = torch.zeros_like(expected[k])
+            state[k][:, : loaded[k].shape[1]] = loaded[k]
+        fresh = [k for k in mismatched if k not in widened]
         model.load_state_dict(state, strict=False)
         logging.getLogger(__name__).warning(
-            "The checkpoint's %s has another architecture: %d tensors start from their initialisation, the rest from "
-            "the checkpoint: %s", " and ".join(sorted({k.split(".")[1] for k in mismatched})), len(mismatched),
-            ", ".join(mismatched[:8]) + (" ..." if len(mismatched) > 8 else ""))
+            "The checkpoint's %s has another architecture: %d tensors start from their initialisation (%s), %d keep "
+            "their trained weights on their old input channels and zeros on the new ones (%s), the rest come from the "
+            "checkpoint", " and ".join(sorted({k.split(".")[1] for k in mismatched})), len(fresh),
+            ", ".join(fresh[:8]) + (" ..." if len(fresh) > 8 else ""), len(widened), ", ".join(widened[:8]))
         return model
 
     # ---- input checks -----------------------------------------------------------------------------------
@@ -287,6 +297,12 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if components is None:  # called without the pre-processor: parse here, same parser
             components = [parse_cached(t) for t in tasks]
         return tasks, [list(c) for c in components]
+
+
+def _has_more_input_channels(stored: Tensor, built: Tensor) -> bool:
+    """Whether a built weight is a stored one with more input channels (dim 1), every other dim the same."""
+    return (stored.ndim == built.ndim >= 2 and stored.shape[1] < built.shape[1]
+            and stored.shape[:1] + stored.shape[2:] == built.shape[:1] + built.shape[2:])
 
 
 def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:

@@ -84,3 +84,30 @@ def test_a_world_model_stage_may_change_the_world_model_and_keeps_the_inverse_dy
     assert bool(stage.planner.world_model.autoencoder.is_trained)  # from autoencoder_path, absent in the checkpoint
     with pytest.raises(ValueError, match="Only a part this stage trains may change shape"):
         RoboDreamerPolicy.from_pretrained(tmp_path / "pixel", config=config(**latent, train_parts=("inverse_dynamics",)))
+
+
+def test_a_world_model_stage_that_adds_grounding_channels_starts_from_the_checkpoints_function(tmp_path):
+    """The stem gains input channels: its trained weights stay on the old ones and the new ones start at zero, so a
+    zero grounding map gives exactly the checkpoint's prediction."""
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    small = dict(unet_channels=(8, 16), attention_levels=(False, True), norm_groups=4, idm_backbone="small_cnn")
+    torch.manual_seed(0)
+    base = RoboDreamerPolicy(config(**small))
+    base.save_pretrained(tmp_path / "base")
+    stage = RoboDreamerPolicy.from_pretrained(
+        tmp_path / "base", config=config(**small, grounding_channels=2, train_parts=("world_model",)))
+    old, new = base.planner.world_model.denoiser.unet, stage.planner.world_model.denoiser.unet
+    old_w, new_w = old.stem.spatial.weight, new.stem.spatial.weight
+    assert new_w.shape[1] == old_w.shape[1] + 2
+    assert torch.equal(new_w[:, : old_w.shape[1]], old_w) and not new_w[:, old_w.shape[1]:].any()
+    ema = stage.planner.world_model.ema.shadow("unet.stem.spatial.weight")  # sampling reads the EMA weights
+    assert torch.equal(ema[:, : old_w.shape[1]], base.planner.world_model.ema.shadow("unet.stem.spatial.weight"))
+    assert not ema[:, old_w.shape[1]:].any()
+    cfg = old.cfg
+    noisy, first = torch.randn(2, cfg.in_channels, 3, 8, 8), torch.randn(2, cfg.in_channels, 8, 8)
+    t, tokens, mask = torch.tensor([3, 50]), torch.randn(2, 4, cfg.cond_dim), torch.ones(2, 4, dtype=torch.bool)
+    with torch.no_grad():
+        expected = old(noisy, t, first, tokens, mask)
+        got = new(noisy, t, first, tokens, mask, grounding=torch.zeros(2, 2, 8, 8))
+    assert torch.allclose(got, expected, atol=1e-6)
