@@ -95,6 +95,9 @@ class VideoWorldModel(nn.Module):
     grounding_loss_weight: the weight of its auxiliary `change_map` loss (0 = the maps learn from denoising only).
     grounding_target: "change" (every language condition learns the plan's change map) or "roles" (the verb phrase
         learns where the object leaves, a relation where it arrives: `grounding.role_target`).
+    grounding_teacher_forcing: > 0 (not in the paper): the U-Net reads the map's first channel as a probability (the
+        sigmoid of its logit), and in training each language condition gets its true target there instead, with this
+        probability, so the U-Net learns to draw what an exact map says while the map is still being learned.
     """
 
     def __init__(
@@ -121,6 +124,7 @@ class VideoWorldModel(nn.Module):
         grounding: GroundingMap | None = None,
         grounding_loss_weight: float = 0.1,
         grounding_target: str = "change",
+        grounding_teacher_forcing: float = 0.0,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -152,6 +156,9 @@ class VideoWorldModel(nn.Module):
         if grounding_target not in GROUNDING_TARGETS:
             raise ValueError(f"grounding_target must be one of {GROUNDING_TARGETS}: got {grounding_target!r}.")
         self.grounding_target = grounding_target
+        if not 0.0 <= grounding_teacher_forcing <= 1.0:
+            raise ValueError(f"grounding_teacher_forcing must be in [0, 1]: got {grounding_teacher_forcing}.")
+        self.grounding_teacher_forcing = grounding_teacher_forcing
         self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver,
                                             grounding)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
@@ -252,6 +259,17 @@ class VideoWorldModel(nn.Module):
                                    device=maps.device)
         return maps.view(b, slots, *maps.shape[1:]) * is_language[:, :, None, None, None].to(maps.dtype)
 
+    def grounding_inputs(self, maps: Tensor, condition_lists: list[list[Condition]]) -> Tensor:
+        """What the U-Net reads of `grounding_maps`' maps ``(B, S, G, h, w)``: the maps, or with teacher forcing their
+        first channel as a probability (still zero for the null and goal slots)."""
+        if not self.grounding_teacher_forcing:
+            return maps
+        slots = maps.shape[1]
+        is_language = torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)]
+                                    for row in condition_lists], device=maps.device)
+        probability = maps[:, :, :1].sigmoid() * is_language[:, :, None, None, None].to(maps.dtype)
+        return torch.cat([probability, maps[:, :, 1:]], dim=2)
+
     # ---- training ---------------------------------------------------------------------------------------
     def to_target(self, future: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
         if not self.diffuse_residual:
@@ -306,7 +324,21 @@ class VideoWorldModel(nn.Module):
         if chosen is None:
             chosen = [self.sample_training_conditions(i, c, rng, available, row)
                       for row, (i, c) in enumerate(zip(instructions, components))]
-        averaged, maps = self._composed_prediction(noisy, t, first_frame, chosen, goals, context, pixel_frame=pixel_frame)
+        language = torch.tensor([isinstance(s, str) for row in chosen for s in row], device=device)  # (M,)
+        map_target = forced = None
+        if self.has_grounding and bool(language.any()):
+            rows = torch.tensor([k for k, row in enumerate(chosen) for s in row if isinstance(s, str)], device=device)
+            roles = ["change" if self.grounding_target == "change" else condition_role(s, instructions[k], components[k])
+                     for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
+            size = first_frame.shape[-1]
+            map_target = role_target(pixel_future[rows], pixel_frame[rows], size, roles)  # (M_l, 1, h, w)
+            if self.grounding_teacher_forcing:
+                full = torch.zeros(len(language), *map_target.shape[1:], device=device, dtype=map_target.dtype)
+                full[language] = map_target
+                use = language & (torch.rand(len(language), generator=generator, device=device) < self.grounding_teacher_forcing)
+                forced = (use, full)
+        averaged, maps = self._composed_prediction(noisy, t, first_frame, chosen, goals, context, pixel_frame=pixel_frame,
+                                                   forced_maps=forced)
 
         target = training_target(self.scheduler, x0, noise, t)
         squared = (averaged - target).pow(2)
@@ -317,14 +349,8 @@ class VideoWorldModel(nn.Module):
         loss = (weight * per_sample).mean()
         info = {"diffusion_loss": loss.item(), "conditions_per_sample": sum(map(len, chosen)) / b}
         if maps is not None:
-            owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
-            language = torch.tensor([isinstance(s, str) for row in chosen for s in row], device=device)
-            if bool(language.any()):
-                rows = owner[language]
-                roles = ["change" if self.grounding_target == "change" else condition_role(s, instructions[k], components[k])
-                         for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
-                target = role_target(pixel_future[rows], pixel_frame[rows], maps.shape[-1], roles)  # (M_l, 1, h, w)
-                grounding_loss = F.binary_cross_entropy_with_logits(maps[language, :1], target)
+            if map_target is not None:
+                grounding_loss = F.binary_cross_entropy_with_logits(maps[language, :1], map_target)
                 info["grounding_loss"] = grounding_loss.item()
                 if self.grounding_loss_weight:
                     loss = loss + self.grounding_loss_weight * grounding_loss
@@ -334,11 +360,14 @@ class VideoWorldModel(nn.Module):
 
     def _composed_prediction(self, noisy: Tensor, t: Tensor, first_frame: Tensor, chosen: list[list[Condition]],
                              goals: dict[str, Tensor] | None, context: tuple[Tensor, ...], use_ema: bool = False,
-                             pixel_frame: Tensor | None = None) -> tuple[Tensor, Tensor | None]:
+                             pixel_frame: Tensor | None = None,
+                             forced_maps: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, Tensor | None]:
         """The network run once per chosen condition (one flat batch of M rows), averaged per sample (eq. 4 / 7).
 
         Returns the averaged prediction and, with grounding, the M rows' maps ``(M, G, h, w)`` (else None);
-        pixel_frame: the current frame in pixels (what the grounding network reads; default first_frame)."""
+        pixel_frame: the current frame in pixels (what the grounding network reads; default first_frame);
+        forced_maps: (rows ``(M,)`` bool, maps ``(M, 1, h, w)``): the U-Net reads those rows' first map channel
+        from these maps instead (teacher forcing)."""
         device = noisy.device
         owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)  # (M,)
         flat = [s for row in chosen for s in row]
@@ -350,8 +379,12 @@ class VideoWorldModel(nn.Module):
         frame = first_frame if pixel_frame is None else pixel_frame
         maps = self.grounding_maps([[s] for s in flat], tokens, mask, frame[owner], use_ema=use_ema)  # (M, 1, G, h, w)
         if maps is not None:
+            unet_maps = self.grounding_inputs(maps, [[s] for s in flat])[:, 0]
             maps = maps[:, 0]
-            kwargs["grounding"] = maps
+            if forced_maps is not None:
+                use, forced = forced_maps
+                unet_maps = torch.cat([torch.where(use[:, None, None, None], forced, unet_maps[:, :1]), unet_maps[:, 1:]], 1)
+            kwargs["grounding"] = unet_maps
         pred = unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0], *(c[owner] for c in context),
                     **kwargs)
         return average_by_group(pred, owner, is_goal, len(chosen)), maps
@@ -422,6 +455,8 @@ class VideoWorldModel(nn.Module):
         context = self._low_res_context(low_res, self.low_res_noise_aug_sample, generator) if self.is_super_resolution else ()
         goal_image = self.goal_channel_inputs(conditions, goals, first_frame)  # (B, S, C_g, H, W) or None
         maps = self.grounding_maps(conditions, tokens, token_mask, pixel_frame, use_ema=use_ema)  # (B, S, G, h, w) or None
+        if maps is not None:
+            maps = self.grounding_inputs(maps, conditions)
         slot_inputs = {name: v for name, v in (("goal_image", goal_image), ("grounding", maps)) if v is not None}
         sampler = VideoSampler(self.scheduler, num_inference_steps, guidance_scale)
         x0 = sampler.sample(

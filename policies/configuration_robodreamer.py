@@ -121,6 +121,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # "roles" (not in the paper): the verb phrase's map learns where the object leaves, a relation's where it arrives,
     # instead of every condition learning the whole change map ("change").
     grounding_target: str = "change"
+    # Not in the paper: > 0 lets each language condition's U-Net pass read its true grounding target instead of its
+    # map with this probability in training (the map's first channel then reaches the U-Net as a probability).
+    grounding_teacher_forcing: float = 0.0
     ema_decay: float = 0.995
     sample_with_ema: bool = True
 
@@ -226,6 +229,8 @@ class RoboDreamerConfig(PreTrainedConfig):
                 "grounding_channels must be >= 0 (0 = off), grounding_width >= 1 and grounding_loss_weight >= 0. Got "
                 f"{self.grounding_channels=}, {self.grounding_width=}, {self.grounding_loss_weight=}."
             )
+        if not 0.0 <= self.grounding_teacher_forcing <= 1.0:
+            raise ValueError(f"grounding_teacher_forcing must be in [0, 1]. Got {self.grounding_teacher_forcing=}.")
         if self.grounding_target not in ("change", "roles"):
             raise ValueError(f"grounding_target must be 'change' or 'roles'. Got {self.grounding_target=}.")
         if len(self.attention_levels) != len(self.unet_channels):

@@ -365,6 +365,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         grounding=grounding,
         grounding_loss_weight=config.grounding_loss_weight,
         grounding_target=config.grounding_target,
+        grounding_teacher_forcing=config.grounding_teacher_forcing,
     )
     inverse_dynamics = InverseDynamicsModel(
         state_dim=config.robot_state_feature.shape[0],

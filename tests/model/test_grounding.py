@@ -251,3 +251,39 @@ def test_the_loss_trains_each_condition_on_its_roles_target(target, role):
 def test_an_unknown_grounding_target_is_refused():
     with pytest.raises(ValueError, match="grounding_target must be one of"):
         make_model(grounding_target="destination")
+
+
+def test_teacher_forcing_gives_the_unet_the_true_target_instead_of_the_map():
+    """With probability 1 every language pass reads its target: the denoising loss no longer depends on the map."""
+    future, first = moved_block_clip()
+    chosen = [["move red block", "near blue block"]]
+
+    def diffusion_loss(model):
+        return model.loss(future, first, [INSTRUCTION], [COMPONENTS], generator=torch.Generator().manual_seed(0),
+                          chosen=chosen)[1]["diffusion_loss"]
+
+    for forcing, depends in ((1.0, False), (0.0, True)):
+        model = make_model(channels=1, grounding_target="roles", grounding_teacher_forcing=forcing)
+        with torch.no_grad():  # no zero-initialised layer may hide what the stem reads
+            for parameter in model.denoiser.unet.parameters():
+                parameter.normal_(0.0, 0.3)
+        before = diffusion_loss(model)
+        with torch.no_grad():
+            model.denoiser.grounding.head[-1].bias.add_(3.0)  # another map
+        assert (diffusion_loss(model) != pytest.approx(before, rel=1e-6)) == depends
+
+
+def test_with_teacher_forcing_the_unet_reads_probabilities_and_zeros_for_the_null_slot():
+    model = make_model(channels=2, grounding_teacher_forcing=0.5)
+    rows = [[None, "move red block"]]
+    first = torch.rand(1, 3, 8, 8) * 2 - 1
+    with torch.no_grad():
+        tokens, mask = model.encode_conditions(rows)
+        maps = model.grounding_maps(rows, tokens, mask, first)
+        inputs = model.grounding_inputs(maps, rows)
+    assert not inputs[0, 0].any()  # the null condition has no map
+    assert torch.allclose(inputs[0, 1, 0], maps[0, 1, 0].sigmoid()) and torch.equal(inputs[0, 1, 1], maps[0, 1, 1])
+    plain = make_model(channels=2)
+    assert plain.grounding_inputs(maps, rows) is maps
+    with pytest.raises(ValueError, match="grounding_teacher_forcing"):
+        make_model(grounding_teacher_forcing=1.5)
