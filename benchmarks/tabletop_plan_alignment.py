@@ -94,7 +94,9 @@ def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = Fal
     episode's goal frame (`env.render_goal()`), for rows that compose a goal image or sketch (`plan_with`).
 
     Returns ``{"instruction", "seed", "relation", "aligned", "static_plan_aligned", "oracle_aligned",
-    "checks": {"model" | "still" | "oracle": the detector's checks}}``.
+    "checks": {"model" | "still" | "oracle": the detector's checks}, "displacement": {"model", "oracle", "cosine"}}``.
+    The displacement is how far the named block's centroid moved from the first frame to the plan's last frame
+    (image widths; None where the detector lost the block), and the cosine of the two motions' directions.
     """
     import numpy as np
     import torch
@@ -122,13 +124,47 @@ def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = Fal
     plan = policy.decode_predicted_latents(policy.last_predicted_latents)  # (T, H', W', 3) uint8
 
     ins = parse_task(text)
+    last_frames = {"model": resize_frames([plan[-1]], size)[0], "oracle": resize_frames([expert_frames[-1]], size)[0]}
     verdicts = {"model": plan_alignment(resize_frames([first, *plan], size), ins),
                 "still": plan_alignment(np.stack([first, first]), ins),  # reference: nothing moves
                 "oracle": plan_alignment(resize_frames([first, *expert_frames], size), ins)}
     return {"instruction": text, "seed": seed, "relation": ins.relation or ins.verb,
             "aligned": bool(verdicts["model"]["aligned"]), "static_plan_aligned": bool(verdicts["still"]["aligned"]),
             "oracle_aligned": bool(verdicts["oracle"]["aligned"]),
-            "checks": {name: {k: bool(v) for k, v in verdict["checks"].items()} for name, verdict in verdicts.items()}}
+            "checks": {name: {k: bool(v) for k, v in verdict["checks"].items()} for name, verdict in verdicts.items()},
+            "displacement": block_displacement(first, last_frames, ins.obj)}
+
+
+def block_displacement(first, last_frames: dict, colour: str) -> dict:
+    """How far (image widths) and which way a block moved from `first` to each of `last_frames` (same size)."""
+    import numpy as np
+
+    from lerobot_robodreamer.envs.alignment import detect
+
+    start = detect(first).get(colour)
+    moves = {}
+    for name, frame in last_frames.items():
+        end = detect(frame).get(colour)
+        moves[name] = None if start is None or end is None else np.subtract(end.xy, start.xy)
+    out = {name: None if v is None else round(float(np.linalg.norm(v)), 4) for name, v in moves.items()}
+    a, b = moves.get("model"), moves.get("oracle")
+    norms = None if a is None or b is None else float(np.linalg.norm(a) * np.linalg.norm(b))
+    out["cosine"] = round(float(a @ b) / norms, 3) if norms else None
+    return out
+
+
+def displacement_summary(rows: list[dict]) -> dict:
+    """Median block displacement of the model's and the oracle's plans, and how many model plans moved the block at
+    least half as far as the oracle's, in about its direction (cosine > 0.7), over the episodes where both were seen."""
+    import numpy as np
+
+    both = [r["displacement"] for r in rows if r.get("displacement") and r["displacement"]["cosine"] is not None]
+    if not both:
+        return {"episodes": 0}
+    return {"episodes": len(both),
+            "median_model": round(float(np.median([d["model"] for d in both])), 4),
+            "median_oracle": round(float(np.median([d["oracle"] for d in both])), 4),
+            "moved_half_the_oracles_way": sum(d["model"] >= 0.5 * d["oracle"] and d["cosine"] > 0.7 for d in both)}
 
 
 COUNTS = (("aligned", "aligned"), ("reference_aligned", "static_plan_aligned"), ("oracle_aligned", "oracle_aligned"))
@@ -155,6 +191,7 @@ def summarise(rows: list[dict]) -> dict:
                       "oracle": tr.rate(total["oracle_aligned"], n)},
             # the issue's target: the model's alignment as a fraction of the oracle's, on the same episodes
             "model_over_oracle": total["aligned"] / total["oracle_aligned"] if total["oracle_aligned"] else None,
+            "block_displacement": displacement_summary(rows),
             **groups}
 
 

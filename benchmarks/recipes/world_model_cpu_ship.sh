@@ -9,6 +9,8 @@
 #   4. the closed loop on oracle plans, exact, through the checkpoint's own autoencoder and degraded (pixel noise,
 #      blur, for the composed checkpoint), 8 instructions x 4 episodes per set -> benchmarks/results/tabletop_oracle_plans_NAME.json.
 # Usage: bash benchmarks/recipes/world_model_cpu_ship.sh WM_OUT IDM_OUT [NAME=robodreamer_tabletop_cpu]
+# Environment: ORACLE=0 skips step 4 (its report depends on the inverse dynamics and the autoencoder only, so a new
+#   world model on the same ones leaves it as it was).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 WM_OUT=${1:?usage: world_model_cpu_ship.sh WM_OUT IDM_OUT [NAME]}
@@ -43,6 +45,7 @@ $BIN/lerobot-eval --policy.path=$DEST --policy.device=cpu --env.type=robodreamer
   --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false --output_dir="$WM_OUT/eval_unseen" --seed=1000 \
   --env.reward_type=progress
 sed "s#$PWD/##g" "$WM_OUT/eval_unseen/eval_info.json" > "$DEST/eval_info.json"
+[ "${ORACLE:-1}" = 0 ] && exit 0
 DEGRADE=autoencoder
 [ "$NAME" = robodreamer_tabletop_cpu ] && DEGRADE="autoencoder noise:0.3 noise:0.6 blur:0.7 blur:1.5"  # the tolerance set
 # shellcheck disable=SC2086  # DEGRADE is a list of specs

@@ -135,3 +135,24 @@ def test_tabletop_results_align_scores_with_it_and_keeps_its_layout(scoring, sti
     assert [r["oracle_aligned"] for r in rows] == oracle_verdicts(TEXT, [1000, 1001], 4, 8)
     assert still_world_model.goals == [["goal_image"] if row == "d_goal_image" else []] * 2
     assert results.pool_alignment({"0": {"test_seen": rows}})["test_seen"]["static_plan"]["successes"] == 1
+
+
+def test_block_displacement_measures_how_far_and_which_way_the_named_block_moved(scoring):
+    import numpy as np
+
+    first = np.full((32, 32, 3), 120, dtype=np.uint8)
+    first[4:9, 4:9] = (220, 30, 30)  # a red block at the top left
+    moved, still = first.copy(), first.copy()
+    moved[4:9, 4:9] = 120
+    moved[4:9, 20:25] = (220, 30, 30)  # 16 px to the right: half the image
+    out = scoring.block_displacement(first, {"model": still, "oracle": moved}, "red")
+    assert out["model"] == 0 and out["oracle"] == pytest.approx(0.5, abs=0.02) and out["cosine"] is None
+    out = scoring.block_displacement(first, {"model": moved, "oracle": moved}, "red")
+    assert out["cosine"] == pytest.approx(1.0)
+    gone = scoring.block_displacement(first, {"model": np.full_like(first, 120), "oracle": moved}, "red")
+    assert gone["model"] is None and gone["cosine"] is None
+    rows = [{"displacement": {"model": 0.01, "oracle": 0.3, "cosine": 0.9}},
+            {"displacement": {"model": 0.2, "oracle": 0.3, "cosine": 0.8}}, {"displacement": gone}]
+    summary = scoring.displacement_summary(rows)
+    assert summary == {"episodes": 2, "median_model": pytest.approx(0.105), "median_oracle": 0.3,
+                       "moved_half_the_oracles_way": 1}
