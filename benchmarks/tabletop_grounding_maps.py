@@ -5,7 +5,8 @@
 
 For every episode (each instruction, each seed), the EMA grounding network maps the first frame under three
 language conditions, and the peak of each map's first channel (the learned `change_map` logit) is compared with the
-colour detector's centroids (`envs.alignment.detect`):
+colour detector's centroids (`envs.alignment.detect`); with ``grounding_target=roles`` a relation's map is its
+second channel (where the object arrives):
 
 - ``verb_at_named_block``: the verb phrase ("move red block") peaks within one grid cell of the named block;
 - ``swapped_verb_at_its_block``: the same verb phrase with another colour of the scene ("move green block") peaks
@@ -88,7 +89,11 @@ def score_checkpoint(checkpoint: Path, texts: list[str], seeds: list[int]) -> di
             frame = prepare_frames(torch.from_numpy(first).permute(2, 0, 1)[None].float() / 255, size)
             with torch.no_grad():
                 tokens, mask = world_model.encode_conditions(rows, use_ema=True)
-                maps = world_model.grounding_maps(rows, tokens, mask, frame, use_ema=True)[0, :, 0]  # (S, h, w)
+                maps = world_model.grounding_maps(rows, tokens, mask, frame, use_ema=True)[0]  # (S, G, h, w)
+            # with grounding_target=roles a relation's map is channel 1 (where the object arrives)
+            relation_channel = 1 if getattr(world_model, "grounding_target", "change") == "roles" else 0
+            channels = [relation_channel if c == conditions[1] else 0 for c in rows[0]]
+            maps = torch.stack([maps[k, ch] for k, ch in enumerate(channels)])  # (S, h, w)
             grid = maps.shape[-1]
             peaks = iter([(int(k) % grid, int(k) // grid) for k in maps.flatten(1).argmax(1)])
             targets = [(TESTS[0], found.get(ins.obj), 1.0),

@@ -15,10 +15,12 @@ the current frame. That target does not need labels, and it ties each colour wor
 than a denoising loss on a few percent of the frame does.
 
 The change map holds both where the moved object was and where it goes, and a relation phrase names only the
-second. `role_target` (``grounding_target="roles"``) gives each component the part it names instead: the first
-parsed component (the verb phrase, "move red block") the object's departure, a later one (the relation, "near blue
-block") its arrival, the whole sentence the change map. Objects are told from the background by saturation (the
-tabletop's blocks are saturated, its table, bowl and gripper grey), so this target is for scenes like that one.
+second. `role_target` (``grounding_target="roles"``) gives the first two channels a meaning each instead: channel 0
+where the object leaves, channel 1 where it arrives, each learned only by the component that names it: the first
+parsed component (the verb phrase, "move red block") the departure, a later one (the relation, "near blue block")
+the arrival, the whole sentence both; the other channel learns to stay empty. So the U-Net can tell from the channel
+which of the two a map shows. Objects are told from the background by saturation (the tabletop's blocks are
+saturated, its table, bowl and gripper grey), so this target is for scenes like that one.
 """
 
 from __future__ import annotations
@@ -71,27 +73,28 @@ def departure_and_arrival_maps(future: Tensor, first_frame: Tensor, size: int) -
     return maps[0], maps[1]
 
 
-def role_target(future: Tensor, first_frame: Tensor, size: int, roles: list[str]) -> Tensor:
-    """The grounding target of each condition ``(N, 1, size, size)``, one row per entry of ``roles``.
+ROLES = ("whole", "departure", "arrival")
 
-    future / first_frame: one row per condition (the clip it conditions); roles: "change" (the whole sentence, or
-    `grounding_target="change"`), "departure" (the verb phrase) or "arrival" (a relation phrase)."""
-    unknown = set(roles) - {"change", "departure", "arrival"}
+
+def role_target(future: Tensor, first_frame: Tensor, size: int, roles: list[str]) -> Tensor:
+    """The two-channel grounding target of each condition ``(N, 2, size, size)``, one row per entry of ``roles``.
+
+    Channel 0 is where the object leaves, channel 1 where it arrives, each zero unless the role names it: "whole"
+    (the whole sentence) both, "departure" (the verb phrase) channel 0, "arrival" (a relation phrase) channel 1.
+    future / first_frame: one row per condition (the clip it conditions)."""
+    unknown = set(roles) - set(ROLES)
     if unknown:
-        raise ValueError(f"Unknown grounding roles {sorted(unknown)}: expected 'change', 'departure' or 'arrival'.")
-    changed = change_map(future, first_frame, size)
-    if set(roles) == {"change"}:
-        return changed
+        raise ValueError(f"Unknown grounding roles {sorted(unknown)}: expected one of {ROLES}.")
     departure, arrival = departure_and_arrival_maps(future, first_frame, size)
-    pick = {"change": changed, "departure": departure, "arrival": arrival}
-    return torch.stack([pick[r][i] for i, r in enumerate(roles)])
+    keep = torch.tensor([[r != "arrival", r != "departure"] for r in roles], dtype=future.dtype, device=future.device)
+    return torch.cat([departure, arrival], dim=1) * keep[:, :, None, None]
 
 
 def condition_role(condition: str, instruction: str, components: list[str]) -> str:
-    """A language condition's grounding role: the whole sentence (or a one-component instruction) "change", the
+    """A language condition's grounding role: the whole sentence (or a one-component instruction) "whole", the
     first parsed component (the verb phrase) "departure", a later one (a relation) "arrival"."""
     if condition == instruction or len(components) < 2 or condition not in components:
-        return "change"
+        return "whole"
     return "departure" if condition == components[0] else "arrival"
 
 

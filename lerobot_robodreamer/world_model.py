@@ -40,7 +40,7 @@ from lerobot_robodreamer.conditioning import Condition, ConditionSampling, GoalR
 from lerobot_robodreamer.diffusion import VideoSampler, make_scheduler, min_snr_weight, training_target
 from lerobot_robodreamer.ema import ExponentialMovingAverage
 from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
-from lerobot_robodreamer.grounding import GROUNDING_TARGETS, GroundingMap, condition_role, role_target
+from lerobot_robodreamer.grounding import GROUNDING_TARGETS, GroundingMap, change_map, condition_role, role_target
 from lerobot_robodreamer.guidance import compose_predictions
 from lerobot_robodreamer.video_unet import VideoUNet, VideoUNetConfig
 
@@ -93,8 +93,9 @@ class VideoWorldModel(nn.Module):
         latent channels); None diffuses pixels, as the paper does.
     grounding: a `GroundingMap` whose maps fill the U-Net's ``grounding_channels`` (not in the paper); None = none.
     grounding_loss_weight: the weight of its auxiliary `change_map` loss (0 = the maps learn from denoising only).
-    grounding_target: "change" (every language condition learns the plan's change map) or "roles" (the verb phrase
-        learns where the object leaves, a relation where it arrives: `grounding.role_target`).
+    grounding_target: "change" (every language condition's first map channel learns the plan's change map) or
+        "roles" (channel 0 where the object leaves, learned by the verb phrase, channel 1 where it arrives, learned
+        by a relation: `grounding.role_target`; needs 2 grounding channels).
     grounding_teacher_forcing: > 0 (not in the paper): the U-Net reads the map's first channel as a probability (the
         sigmoid of its logit), and in training each language condition gets its true target there instead, with this
         probability, so the U-Net learns to draw what an exact map says while the map is still being learned.
@@ -156,6 +157,10 @@ class VideoWorldModel(nn.Module):
         if grounding_target not in GROUNDING_TARGETS:
             raise ValueError(f"grounding_target must be one of {GROUNDING_TARGETS}: got {grounding_target!r}.")
         self.grounding_target = grounding_target
+        self.grounding_target_channels = 2 if grounding_target == "roles" else 1
+        if grounding is not None and grounding.channels < self.grounding_target_channels:
+            raise ValueError(f"grounding_target={grounding_target!r} needs {self.grounding_target_channels} grounding "
+                             f"channels: got {grounding.channels}.")
         if not 0.0 <= grounding_teacher_forcing <= 1.0:
             raise ValueError(f"grounding_teacher_forcing must be in [0, 1]: got {grounding_teacher_forcing}.")
         self.grounding_teacher_forcing = grounding_teacher_forcing
@@ -261,14 +266,15 @@ class VideoWorldModel(nn.Module):
 
     def grounding_inputs(self, maps: Tensor, condition_lists: list[list[Condition]]) -> Tensor:
         """What the U-Net reads of `grounding_maps`' maps ``(B, S, G, h, w)``: the maps, or with teacher forcing their
-        first channel as a probability (still zero for the null and goal slots)."""
+        target channels as probabilities (still zero for the null and goal slots)."""
         if not self.grounding_teacher_forcing:
             return maps
         slots = maps.shape[1]
         is_language = torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)]
                                     for row in condition_lists], device=maps.device)
-        probability = maps[:, :, :1].sigmoid() * is_language[:, :, None, None, None].to(maps.dtype)
-        return torch.cat([probability, maps[:, :, 1:]], dim=2)
+        k = self.grounding_target_channels
+        probability = maps[:, :, :k].sigmoid() * is_language[:, :, None, None, None].to(maps.dtype)
+        return torch.cat([probability, maps[:, :, k:]], dim=2)
 
     # ---- training ---------------------------------------------------------------------------------------
     def to_target(self, future: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
@@ -328,10 +334,13 @@ class VideoWorldModel(nn.Module):
         map_target = forced = None
         if self.has_grounding and bool(language.any()):
             rows = torch.tensor([k for k, row in enumerate(chosen) for s in row if isinstance(s, str)], device=device)
-            roles = ["change" if self.grounding_target == "change" else condition_role(s, instructions[k], components[k])
-                     for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
             size = first_frame.shape[-1]
-            map_target = role_target(pixel_future[rows], pixel_frame[rows], size, roles)  # (M_l, 1, h, w)
+            if self.grounding_target == "change":
+                map_target = change_map(pixel_future[rows], pixel_frame[rows], size)  # (M_l, 1, h, w)
+            else:
+                roles = [condition_role(s, instructions[k], components[k])
+                         for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
+                map_target = role_target(pixel_future[rows], pixel_frame[rows], size, roles)  # (M_l, 2, h, w)
             if self.grounding_teacher_forcing:
                 full = torch.zeros(len(language), *map_target.shape[1:], device=device, dtype=map_target.dtype)
                 full[language] = map_target
@@ -350,7 +359,7 @@ class VideoWorldModel(nn.Module):
         info = {"diffusion_loss": loss.item(), "conditions_per_sample": sum(map(len, chosen)) / b}
         if maps is not None:
             if map_target is not None:
-                grounding_loss = F.binary_cross_entropy_with_logits(maps[language, :1], map_target)
+                grounding_loss = F.binary_cross_entropy_with_logits(maps[language, : map_target.shape[1]], map_target)
                 info["grounding_loss"] = grounding_loss.item()
                 if self.grounding_loss_weight:
                     loss = loss + self.grounding_loss_weight * grounding_loss
@@ -366,7 +375,7 @@ class VideoWorldModel(nn.Module):
 
         Returns the averaged prediction and, with grounding, the M rows' maps ``(M, G, h, w)`` (else None);
         pixel_frame: the current frame in pixels (what the grounding network reads; default first_frame);
-        forced_maps: (rows ``(M,)`` bool, maps ``(M, 1, h, w)``): the U-Net reads those rows' first map channel
+        forced_maps: (rows ``(M,)`` bool, maps ``(M, K, h, w)``): the U-Net reads those rows' first K map channels
         from these maps instead (teacher forcing)."""
         device = noisy.device
         owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)  # (M,)
@@ -383,7 +392,8 @@ class VideoWorldModel(nn.Module):
             maps = maps[:, 0]
             if forced_maps is not None:
                 use, forced = forced_maps
-                unet_maps = torch.cat([torch.where(use[:, None, None, None], forced, unet_maps[:, :1]), unet_maps[:, 1:]], 1)
+                k = forced.shape[1]
+                unet_maps = torch.cat([torch.where(use[:, None, None, None], forced, unet_maps[:, :k]), unet_maps[:, k:]], 1)
             kwargs["grounding"] = unet_maps
         pred = unet(noisy[owner], t[owner], first_frame[owner], tokens[:, 0], mask[:, 0], *(c[owner] for c in context),
                     **kwargs)

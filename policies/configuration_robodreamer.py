@@ -118,11 +118,11 @@ class RoboDreamerConfig(PreTrainedConfig):
     grounding_channels: int = 0
     grounding_width: int = 32
     grounding_loss_weight: float = 0.1
-    # "roles" (not in the paper): the verb phrase's map learns where the object leaves, a relation's where it arrives,
-    # instead of every condition learning the whole change map ("change").
+    # "roles" (not in the paper; needs grounding_channels >= 2): map channel 0 learns where the object leaves (from the
+    # verb phrase), channel 1 where it arrives (from a relation), instead of channel 0 learning the change map.
     grounding_target: str = "change"
     # Not in the paper: > 0 lets each language condition's U-Net pass read its true grounding target instead of its
-    # map with this probability in training (the map's first channel then reaches the U-Net as a probability).
+    # map with this probability in training (the map's target channels then reach the U-Net as probabilities).
     grounding_teacher_forcing: float = 0.0
     ema_decay: float = 0.995
     sample_with_ema: bool = True
@@ -233,6 +233,8 @@ class RoboDreamerConfig(PreTrainedConfig):
             raise ValueError(f"grounding_teacher_forcing must be in [0, 1]. Got {self.grounding_teacher_forcing=}.")
         if self.grounding_target not in ("change", "roles"):
             raise ValueError(f"grounding_target must be 'change' or 'roles'. Got {self.grounding_target=}.")
+        if self.grounding_target == "roles" and 0 < self.grounding_channels < 2:
+            raise ValueError(f"grounding_target='roles' needs grounding_channels >= 2. Got {self.grounding_channels=}.")
         if len(self.attention_levels) != len(self.unet_channels):
             raise ValueError(
                 f"attention_levels needs one flag per U-Net level. Got {self.attention_levels=} and {self.unet_channels=}."

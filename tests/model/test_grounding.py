@@ -172,6 +172,8 @@ def test_policy_config_rejects_bad_grounding_values():
         RoboDreamerConfig(grounding_loss_weight=-0.1)
     with pytest.raises(ValueError, match="grounding_target"):
         RoboDreamerConfig(grounding_target="destination")
+    with pytest.raises(ValueError, match="needs grounding_channels >= 2"):
+        RoboDreamerConfig(grounding_channels=1, grounding_target="roles")
 
 
 def test_a_latent_world_model_grounds_its_conditions_in_pixels_also_for_the_guidance_null_pass():
@@ -224,25 +226,37 @@ def test_departure_and_arrival_maps_mark_where_the_object_leaves_and_where_it_ar
 def test_each_component_gets_the_grounding_role_it_names():
     assert condition_role("move red block", INSTRUCTION, COMPONENTS) == "departure"
     assert condition_role("near blue block", INSTRUCTION, COMPONENTS) == "arrival"
-    assert condition_role(INSTRUCTION, INSTRUCTION, COMPONENTS) == "change"
-    assert condition_role("pick red block", "pick red block", ["pick red block"]) == "change"
-    with pytest.raises(ValueError, match="Unknown grounding roles"):
-        role_target(*moved_block_clip(), 4, ["destination"])
-
-
-@pytest.mark.parametrize("target, role", [("change", "change"), ("roles", "departure"), ("roles", "arrival")])
-def test_the_loss_trains_each_condition_on_its_roles_target(target, role):
+    assert condition_role(INSTRUCTION, INSTRUCTION, COMPONENTS) == "whole"
+    assert condition_role("pick red block", "pick red block", ["pick red block"]) == "whole"
     future, first = moved_block_clip()
-    condition = {"change": "move red block", "departure": "move red block", "arrival": "near blue block"}[role]
+    departure, arrival = departure_and_arrival_maps(future, first, 4)
+    target = role_target(future.repeat(3, 1, 1, 1, 1), first.repeat(3, 1, 1, 1), 4, ["whole", "departure", "arrival"])
+    assert target.shape == (3, 2, 4, 4)
+    assert torch.equal(target[0], torch.cat([departure, arrival], 1)[0])  # the sentence names both
+    assert torch.equal(target[1, 0], departure[0, 0]) and not target[1, 1].any()  # the verb phrase: where it leaves
+    assert torch.equal(target[2, 1], arrival[0, 0]) and not target[2, 0].any()  # the relation: where it arrives
+    with pytest.raises(ValueError, match="Unknown grounding roles"):
+        role_target(future, first, 4, ["destination"])
+
+
+@pytest.mark.parametrize("target, condition", [("change", "move red block"), ("roles", "move red block"),
+                                               ("roles", "near blue block"), ("roles", INSTRUCTION)])
+def test_the_loss_trains_each_condition_on_its_roles_target(target, condition):
+    future, first = moved_block_clip()
     model = make_model(grounding_loss_weight=1.0, grounding_target=target)
     chosen = [[condition]]
     _, info = model.loss(future, first, [INSTRUCTION], [COMPONENTS], generator=torch.Generator().manual_seed(0),
                          chosen=chosen)
     with torch.no_grad():
         tokens, mask = model.encode_conditions(chosen)
-        logits = model.grounding_maps(chosen, tokens, mask, first)[:, 0, :1]
-    expected = role_target(future, first, logits.shape[-1], [role])
-    other = role_target(future, first, logits.shape[-1], ["arrival" if role != "arrival" else "departure"])
+        logits = model.grounding_maps(chosen, tokens, mask, first)[:, 0]
+    if target == "change":
+        logits, expected = logits[:, :1], change_map(future, first, logits.shape[-1])
+        other = role_target(future, first, logits.shape[-1], ["departure"])[:, :1]
+    else:
+        role = condition_role(condition, INSTRUCTION, COMPONENTS)
+        expected = role_target(future, first, logits.shape[-1], [role])
+        other = role_target(future, first, logits.shape[-1], ["arrival" if role != "arrival" else "departure"])
     bce = torch.nn.functional.binary_cross_entropy_with_logits
     assert info["grounding_loss"] == pytest.approx(bce(logits, expected).item(), rel=1e-5)
     assert info["grounding_loss"] != pytest.approx(bce(logits, other).item(), rel=1e-5)  # not the other role's
@@ -251,6 +265,8 @@ def test_the_loss_trains_each_condition_on_its_roles_target(target, role):
 def test_an_unknown_grounding_target_is_refused():
     with pytest.raises(ValueError, match="grounding_target must be one of"):
         make_model(grounding_target="destination")
+    with pytest.raises(ValueError, match="needs 2 grounding channels"):
+        make_model(channels=1, grounding_target="roles")
 
 
 def test_teacher_forcing_gives_the_unet_the_true_target_instead_of_the_map():
@@ -263,7 +279,7 @@ def test_teacher_forcing_gives_the_unet_the_true_target_instead_of_the_map():
                           chosen=chosen)[1]["diffusion_loss"]
 
     for forcing, depends in ((1.0, False), (0.0, True)):
-        model = make_model(channels=1, grounding_target="roles", grounding_teacher_forcing=forcing)
+        model = make_model(channels=2, grounding_target="roles", grounding_teacher_forcing=forcing)
         with torch.no_grad():  # no zero-initialised layer may hide what the stem reads
             for parameter in model.denoiser.unet.parameters():
                 parameter.normal_(0.0, 0.3)
