@@ -27,6 +27,7 @@ episodes with `score_episode` from here.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import json
 import shlex
@@ -85,13 +86,15 @@ def load_policy(checkpoint: Path):
     return policy, pre
 
 
-def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = False) -> dict:
+def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = False, oracle_maps: bool = False) -> dict:
     """One episode's first plan, judged by the colour detector, beside the no-change and the oracle plans.
 
     `env` (a `RoboDreamerTabletopEnv` of instruction `text` at the camera's size) is reset with `seed`; the plan
     is sampled with a generator seeded by `seed`. The horizon is ``policy.config.plan_frames`` frames every
     ``frame_stride`` steps, for the model and the oracle alike. `goal_image`: the batch also carries the
     episode's goal frame (`env.render_goal()`), for rows that compose a goal image or sketch (`plan_with`).
+    `oracle_maps` (a grounding model only): each language condition's grounding map is replaced by its training
+    target computed from the oracle's plan, so the plan shows what the U-Net draws from exact maps.
 
     Returns ``{"instruction", "seed", "relation", "aligned", "static_plan_aligned", "oracle_aligned",
     "checks": {"model" | "still" | "oracle": the detector's checks}, "displacement": {"model", "oracle", "cosine"}}``.
@@ -120,7 +123,11 @@ def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = Fal
     cfg.save_predicted_video = True
     policy.reset()
     policy.last_predicted_latents = None
-    policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
+    if oracle_maps:
+        with exact_grounding_maps(policy, first, expert_frames, text):
+            policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
+    else:
+        policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
     plan = policy.decode_predicted_latents(policy.last_predicted_latents)  # (T, H', W', 3) uint8
 
     ins = parse_task(text)
@@ -133,6 +140,48 @@ def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = Fal
             "oracle_aligned": bool(verdicts["oracle"]["aligned"]),
             "checks": {name: {k: bool(v) for k, v in verdict["checks"].items()} for name, verdict in verdicts.items()},
             "displacement": block_displacement(first, last_frames, ins.obj)}
+
+
+@contextlib.contextmanager
+def exact_grounding_maps(policy, first, expert_frames, text: str):
+    """While open, the world model's grounding maps are its training targets from the oracle's plan: per language
+    slot, the logit of `change_map` or of its `role_target` in the target channels; its own maps elsewhere."""
+    import numpy as np
+    import torch
+
+    from lerobot_robodreamer.grounding import change_map, condition_role, role_target
+    from lerobot_robodreamer.planner import prepare_frames
+
+    world_model = policy.planner.world_model
+    if not world_model.has_grounding:
+        raise SystemExit("--oracle-maps needs a checkpoint with grounding maps (grounding_channels > 0)")
+    size = policy.config.image_size
+    to_pixels = lambda frames: prepare_frames(torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2).float() / 255, size)  # noqa: E731
+    first_px = to_pixels([first])  # (1, 3, H, W) in [-1, 1]
+    future = to_pixels(list(expert_frames)).permute(1, 0, 2, 3)[None]  # (1, 3, T, H, W)
+    own = world_model.grounding_maps
+
+    def maps(condition_lists, tokens, mask, frame, use_ema=False):
+        out = own(condition_lists, tokens, mask, frame, use_ema=use_ema).clone()  # (B, S, G, h, w)
+        grid = out.shape[-1]
+        for b, row in enumerate(condition_lists):
+            components = [c for c in row if isinstance(c, str)]  # the slots the sampler composes for `text`
+            for k, condition in enumerate(row):
+                if not isinstance(condition, str):
+                    continue
+                if world_model.grounding_target == "change":
+                    target = change_map(future, first_px, grid)
+                else:
+                    role = condition_role(condition, text, components)
+                    target = role_target(future, first_px, grid, [role])
+                out[b, k, : target.shape[1]] = torch.logit(target[0].clamp(1e-4, 1 - 1e-4))
+        return out
+
+    world_model.grounding_maps = maps
+    try:
+        yield
+    finally:
+        del world_model.grounding_maps  # back to the method
 
 
 def block_displacement(first, last_frames: dict, colour: str) -> dict:
@@ -206,6 +255,8 @@ def main(argv: list[str] | None = None) -> dict:
                     help="plan frames for the model and the oracle alike (default: the checkpoint's plan_frames)")
     ap.add_argument("--guidance-scale", type=float, default=None, help="override the checkpoint's")
     ap.add_argument("--inference-steps", type=int, default=None, help="DDIM steps; override the checkpoint's")
+    ap.add_argument("--oracle-maps", action="store_true",
+                    help="grounding models: replace each language condition's map by its target from the oracle's plan")
     ap.add_argument("--out", type=Path, required=True, help="the report (JSON)")
     args = ap.parse_args(argv)
     if args.episodes_per_instruction < 1:
@@ -236,7 +287,7 @@ def main(argv: list[str] | None = None) -> dict:
         env = RoboDreamerTabletopEnv(task=text, image_size=size)
         try:
             for k in range(args.episodes_per_instruction):
-                rows.append(score_episode(policy, pre, env, text, args.seed + k))
+                rows.append(score_episode(policy, pre, env, text, args.seed + k, oracle_maps=args.oracle_maps))
                 r = rows[-1]
                 print(f"{text:<45} seed {r['seed']}: model {'+' if r['aligned'] else '-'}  "
                       f"no-change {'+' if r['static_plan_aligned'] else '-'}  oracle {'+' if r['oracle_aligned'] else '-'}", flush=True)
@@ -248,7 +299,7 @@ def main(argv: list[str] | None = None) -> dict:
               "checkpoint": str(ckpt.relative_to(REPO)) if ckpt.is_relative_to(REPO) else str(ckpt),
               "instructions": texts, "episodes_per_instruction": args.episodes_per_instruction, "seed": args.seed,
               "horizon_frames": cfg.plan_frames, "frame_stride": cfg.frame_stride, "horizon_steps": cfg.plan_frames * cfg.frame_stride,
-              "plan_with": list(cfg.plan_with), "guidance_scale": cfg.guidance_scale, "num_inference_steps": cfg.num_inference_steps,
+              "plan_with": list(cfg.plan_with), "oracle_maps": args.oracle_maps, "guidance_scale": cfg.guidance_scale, "num_inference_steps": cfg.num_inference_steps,
               "seconds": round(time.time() - start, 1), "episodes": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")

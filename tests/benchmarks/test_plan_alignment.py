@@ -156,3 +156,38 @@ def test_block_displacement_measures_how_far_and_which_way_the_named_block_moved
     summary = scoring.displacement_summary(rows)
     assert summary == {"episodes": 2, "median_model": pytest.approx(0.105), "median_oracle": 0.3,
                        "moved_half_the_oracles_way": 1}
+
+
+def test_oracle_maps_hand_each_language_slot_its_target_from_the_oracle_plan_and_restore_the_maps(scoring):
+    from types import SimpleNamespace
+
+    import torch
+
+    from lerobot_robodreamer.grounding import GroundingMap, departure_and_arrival_maps
+    from lerobot_robodreamer.planner import prepare_frames
+    from lerobot_robodreamer.text_encoding import HashedWordTextEncoder
+    from lerobot_robodreamer.video_unet import VideoUNetConfig
+    from lerobot_robodreamer.world_model import VideoWorldModel
+
+    unet = VideoUNetConfig(channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4, grounding_channels=3)
+    world_model = VideoWorldModel(unet, HashedWordTextEncoder(16, vocab_size=256, max_tokens=8),
+                                  grounding=GroundingMap(16, 3, width=8), grounding_target="roles")
+    policy = SimpleNamespace(planner=SimpleNamespace(world_model=world_model), config=SimpleNamespace(image_size=16))
+    first = np.full((32, 32, 3), 120, dtype=np.uint8)
+    first[0:8, 0:8] = (220, 30, 30)
+    last = np.full_like(first, 120)
+    last[24:32, 24:32] = (220, 30, 30)
+    text, rows = "move red block near blue block", [[None, "move red block", "near blue block"]]
+    frame = prepare_frames(torch.from_numpy(first).permute(2, 0, 1)[None].float() / 255, 16)
+    tokens, mask = world_model.encode_conditions(rows)
+    own = world_model.grounding_maps(rows, tokens, mask, frame)
+    with scoring.exact_grounding_maps(policy, first, [first, last], text):
+        exact = world_model.grounding_maps(rows, tokens, mask, frame)
+    px = lambda f: prepare_frames(torch.from_numpy(f).permute(2, 0, 1)[None].float() / 255, 16)  # noqa: E731
+    departure, arrival = departure_and_arrival_maps(torch.stack([px(first)[0], px(last)[0]], 1)[None], px(first), 16)
+    assert not exact[0, 0].any()  # the null slot keeps no map
+    assert torch.allclose(exact[0, 1, 0].sigmoid(), departure[0, 0].clamp(1e-4, 1 - 1e-4), atol=1e-5)  # verb: leaves
+    assert torch.allclose(exact[0, 2, 1].sigmoid(), arrival[0, 0].clamp(1e-4, 1 - 1e-4), atol=1e-5)  # relation: arrives
+    assert (exact[0, 1, 1].sigmoid() < 1e-3).all()  # the verb phrase names no arrival
+    assert torch.equal(exact[0, 1:, 2], own[0, 1:, 2])  # the free channel is the model's own
+    assert torch.equal(world_model.grounding_maps(rows, tokens, mask, frame), own)  # restored afterwards
