@@ -96,9 +96,13 @@ class VideoWorldModel(nn.Module):
     grounding_target: "change" (every language condition's first map channel learns the plan's change map) or
         "roles" (channel 0 where the object leaves, learned by the verb phrase, channel 1 where it arrives, learned
         by a relation: `grounding.role_target`; needs 2 grounding channels).
-    grounding_teacher_forcing: > 0 (not in the paper): the U-Net reads the map's first channel as a probability (the
-        sigmoid of its logit), and in training each language condition gets its true target there instead, with this
-        probability, so the U-Net learns to draw what an exact map says while the map is still being learned.
+    grounding_teacher_forcing: > 0 (not in the paper): the U-Net reads the maps' target channels as probabilities (the
+        sigmoids of their logits), and in training each language condition gets its true target there instead, with
+        this probability, so the U-Net learns to draw what an exact map says while the map is still being learned.
+    grounding_shared: (not in the paper) every language pass reads one canvas, the channel-wise maximum of the maps
+        of all the instruction's components (each still computed from its own component alone), instead of its own
+        component's map; the tokens stay per component. With the roles target the verb phrase draws where the object
+        leaves and the relation where it arrives, and every pass sees both.
     """
 
     def __init__(
@@ -126,6 +130,7 @@ class VideoWorldModel(nn.Module):
         grounding_loss_weight: float = 0.1,
         grounding_target: str = "change",
         grounding_teacher_forcing: float = 0.0,
+        grounding_shared: bool = False,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -164,6 +169,7 @@ class VideoWorldModel(nn.Module):
         if not 0.0 <= grounding_teacher_forcing <= 1.0:
             raise ValueError(f"grounding_teacher_forcing must be in [0, 1]: got {grounding_teacher_forcing}.")
         self.grounding_teacher_forcing = grounding_teacher_forcing
+        self.grounding_shared = grounding_shared
         self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver,
                                             grounding)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
@@ -276,6 +282,17 @@ class VideoWorldModel(nn.Module):
         probability = maps[:, :, :k].sigmoid() * is_language[:, :, None, None, None].to(maps.dtype)
         return torch.cat([probability, maps[:, :, k:]], dim=2)
 
+    @staticmethod
+    def shared_canvas(maps: Tensor, condition_lists: list[list[Condition]]) -> Tensor:
+        """``(B, S, G, h, w)`` -> the same shape, every language slot of a row holding the row's canvas: the
+        channel-wise maximum of its language slots' maps (logits: the maximum of the probabilities); zeros elsewhere."""
+        slots = maps.shape[1]
+        is_language = torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)]
+                                    for row in condition_lists], device=maps.device)[:, :, None, None, None]
+        lowest = torch.finfo(maps.dtype).min
+        canvas = torch.where(is_language, maps, torch.full_like(maps, lowest)).amax(1, keepdim=True)
+        return torch.where(is_language, canvas.expand_as(maps), torch.zeros_like(maps))
+
     # ---- training ---------------------------------------------------------------------------------------
     def to_target(self, future: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
         if not self.diffuse_residual:
@@ -331,8 +348,15 @@ class VideoWorldModel(nn.Module):
             chosen = [self.sample_training_conditions(i, c, rng, available, row)
                       for row, (i, c) in enumerate(zip(instructions, components))]
         language = torch.tensor([isinstance(s, str) for row in chosen for s in row], device=device)  # (M,)
-        map_target = forced = None
-        if self.has_grounding and bool(language.any()):
+        map_target = forced = canvas = shared_loss = None
+        if self.has_grounding and self.grounding_shared:
+            canvas, shared_loss, whole = self._shared_training_canvas(pixel_future, pixel_frame, instructions, components,
+                                                                      first_frame.shape[-1])
+            if self.grounding_teacher_forcing and bool(language.any()):
+                owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
+                use = language & (torch.rand(len(language), generator=generator, device=device) < self.grounding_teacher_forcing)
+                forced = (use, whole[owner])
+        elif self.has_grounding and bool(language.any()):
             rows = torch.tensor([k for k, row in enumerate(chosen) for s in row if isinstance(s, str)], device=device)
             size = first_frame.shape[-1]
             if self.grounding_target == "change":
@@ -347,7 +371,7 @@ class VideoWorldModel(nn.Module):
                 use = language & (torch.rand(len(language), generator=generator, device=device) < self.grounding_teacher_forcing)
                 forced = (use, full)
         averaged, maps = self._composed_prediction(noisy, t, first_frame, chosen, goals, context, pixel_frame=pixel_frame,
-                                                   forced_maps=forced)
+                                                   forced_maps=forced, shared_maps=canvas)
 
         target = training_target(self.scheduler, x0, noise, t)
         squared = (averaged - target).pow(2)
@@ -358,8 +382,10 @@ class VideoWorldModel(nn.Module):
         loss = (weight * per_sample).mean()
         info = {"diffusion_loss": loss.item(), "conditions_per_sample": sum(map(len, chosen)) / b}
         if maps is not None:
+            grounding_loss = shared_loss
             if map_target is not None:
                 grounding_loss = F.binary_cross_entropy_with_logits(maps[language, : map_target.shape[1]], map_target)
+            if grounding_loss is not None:
                 info["grounding_loss"] = grounding_loss.item()
                 if self.grounding_loss_weight:
                     loss = loss + self.grounding_loss_weight * grounding_loss
@@ -367,16 +393,37 @@ class VideoWorldModel(nn.Module):
             info["goal_conditions_per_sample"] = sum(isinstance(s, GoalRef) for row in chosen for s in row) / b
         return loss, info
 
+    def _shared_training_canvas(self, pixel_future: Tensor, pixel_frame: Tensor, instructions: list[str],
+                                components: list[list[str]], size: int) -> tuple[Tensor, Tensor, Tensor]:
+        """`grounding_shared` in training: the canvas of every sample's components ``(B, G, h, w)``, whatever subset
+        the hybrid objective draws (sampling composes them all), the components' map loss, and the canvas's true
+        target ``(B, K, h, w)`` for teacher forcing."""
+        rows = [list(c) if c and self.composition == "compositional" else [i] for i, c in zip(instructions, components)]
+        tokens, mask = self.encode_conditions(rows)
+        maps = self.grounding_maps(rows, tokens, mask, pixel_frame)  # (B, S, G, h, w)
+        owner = torch.tensor([k for k, row in enumerate(rows) for _ in row], device=maps.device)
+        slot = torch.tensor([j for row in rows for j in range(len(row))], device=maps.device)
+        if self.grounding_target == "change":
+            target = change_map(pixel_future[owner], pixel_frame[owner], size)
+            whole = change_map(pixel_future, pixel_frame, size)
+        else:
+            roles = [condition_role(c, instructions[k], components[k]) for k, row in enumerate(rows) for c in row]
+            target = role_target(pixel_future[owner], pixel_frame[owner], size, roles)
+            whole = role_target(pixel_future, pixel_frame, size, ["whole"] * len(rows))
+        loss = F.binary_cross_entropy_with_logits(maps[owner, slot, : target.shape[1]], target)
+        return self.shared_canvas(maps, rows)[:, 0], loss, whole
+
     def _composed_prediction(self, noisy: Tensor, t: Tensor, first_frame: Tensor, chosen: list[list[Condition]],
                              goals: dict[str, Tensor] | None, context: tuple[Tensor, ...], use_ema: bool = False,
-                             pixel_frame: Tensor | None = None,
-                             forced_maps: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, Tensor | None]:
+                             pixel_frame: Tensor | None = None, forced_maps: tuple[Tensor, Tensor] | None = None,
+                             shared_maps: Tensor | None = None) -> tuple[Tensor, Tensor | None]:
         """The network run once per chosen condition (one flat batch of M rows), averaged per sample (eq. 4 / 7).
 
         Returns the averaged prediction and, with grounding, the M rows' maps ``(M, G, h, w)`` (else None);
         pixel_frame: the current frame in pixels (what the grounding network reads; default first_frame);
         forced_maps: (rows ``(M,)`` bool, maps ``(M, K, h, w)``): the U-Net reads those rows' first K map channels
-        from these maps instead (teacher forcing)."""
+        from these maps instead (teacher forcing); shared_maps: ``(B, G, h, w)``, the maps every language row of a
+        sample reads instead of its own (`grounding_shared`)."""
         device = noisy.device
         owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)  # (M,)
         flat = [s for row in chosen for s in row]
@@ -386,7 +433,11 @@ class VideoWorldModel(nn.Module):
         goal_image = self.goal_channel_inputs([[s] for s in flat], goals, first_frame)  # (M, 1, C_g, H, W) or None
         kwargs = {} if goal_image is None else {"goal_image": goal_image[:, 0]}
         frame = first_frame if pixel_frame is None else pixel_frame
-        maps = self.grounding_maps([[s] for s in flat], tokens, mask, frame[owner], use_ema=use_ema)  # (M, 1, G, h, w)
+        if shared_maps is not None:
+            language = torch.tensor([isinstance(s, str) for s in flat], device=device)
+            maps = (shared_maps[owner] * language[:, None, None, None].to(shared_maps.dtype))[:, None]  # (M, 1, G, h, w)
+        else:
+            maps = self.grounding_maps([[s] for s in flat], tokens, mask, frame[owner], use_ema=use_ema)  # (M, 1, G, h, w)
         if maps is not None:
             unet_maps = self.grounding_inputs(maps, [[s] for s in flat])[:, 0]
             maps = maps[:, 0]
@@ -466,6 +517,8 @@ class VideoWorldModel(nn.Module):
         goal_image = self.goal_channel_inputs(conditions, goals, first_frame)  # (B, S, C_g, H, W) or None
         maps = self.grounding_maps(conditions, tokens, token_mask, pixel_frame, use_ema=use_ema)  # (B, S, G, h, w) or None
         if maps is not None:
+            if self.grounding_shared:
+                maps = self.shared_canvas(maps, conditions)
             maps = self.grounding_inputs(maps, conditions)
         slot_inputs = {name: v for name, v in (("goal_image", goal_image), ("grounding", maps)) if v is not None}
         sampler = VideoSampler(self.scheduler, num_inference_steps, guidance_scale)

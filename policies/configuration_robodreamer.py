@@ -124,6 +124,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # Not in the paper: > 0 lets each language condition's U-Net pass read its true grounding target instead of its
     # map with this probability in training (the map's target channels then reach the U-Net as probabilities).
     grounding_teacher_forcing: float = 0.0
+    # Not in the paper: every language pass reads one canvas of all the components' maps (their channel-wise maximum),
+    # each map still computed from its own component; the tokens stay per component.
+    grounding_shared: bool = False
     ema_decay: float = 0.995
     sample_with_ema: bool = True
 

@@ -366,6 +366,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         grounding_loss_weight=config.grounding_loss_weight,
         grounding_target=config.grounding_target,
         grounding_teacher_forcing=config.grounding_teacher_forcing,
+        grounding_shared=config.grounding_shared,
     )
     inverse_dynamics = InverseDynamicsModel(
         state_dim=config.robot_state_feature.shape[0],

@@ -303,3 +303,34 @@ def test_with_teacher_forcing_the_unet_reads_probabilities_and_zeros_for_the_nul
     assert plain.grounding_inputs(maps, rows) is maps
     with pytest.raises(ValueError, match="grounding_teacher_forcing"):
         make_model(grounding_teacher_forcing=1.5)
+
+
+def test_a_shared_canvas_gives_every_language_pass_the_maps_of_all_components():
+    maps = torch.randn(1, 3, 2, 4, 4)
+    rows = [[None, "move red block", "near blue block"]]
+    canvas = VideoWorldModel.shared_canvas(maps, rows)
+    assert not canvas[0, 0].any()  # the null slot
+    assert torch.equal(canvas[0, 1], torch.maximum(maps[0, 1], maps[0, 2])) and torch.equal(canvas[0, 1], canvas[0, 2])
+
+
+def test_with_a_shared_canvas_the_loss_trains_the_components_maps_and_a_verb_pass_reads_the_relations_map():
+    future, first = moved_block_clip()
+
+    def losses(chosen, **kw):
+        model = make_model(channels=2, grounding_target="roles", grounding_shared=True, **kw)
+        with torch.no_grad():
+            for parameter in model.denoiser.unet.parameters():
+                parameter.normal_(0.0, 0.3)
+        g = torch.Generator().manual_seed(0)
+        return model, model.loss(future, first, [INSTRUCTION], [COMPONENTS], generator=g, chosen=chosen)
+
+    model, (loss, info) = losses([["move red block"]], grounding_loss_weight=1.0)
+    loss.backward()
+    assert info["grounding_loss"] > 0 and model.denoiser.grounding.film.weight.grad.abs().sum() > 0
+    # the verb pass reads the relation's map too: perturbing the relation's tokens changes its denoising loss
+    before = info["diffusion_loss"]
+    with torch.no_grad():
+        model.denoiser.grounding.head[-1].bias.add_(2.0)
+    after = model.loss(future, first, [INSTRUCTION], [COMPONENTS], generator=torch.Generator().manual_seed(0),
+                       chosen=[["move red block"]])[1]["diffusion_loss"]
+    assert after != pytest.approx(before, rel=1e-6)
