@@ -81,6 +81,12 @@ def motion_weights(future: Tensor, first_frame: Tensor, strength: float) -> Tens
     return weights / weights.mean(dims, keepdim=True)
 
 
+def language_slots(condition_lists: list[list[Condition]], slots: int, device) -> Tensor:
+    """``(B, slots)`` bool: which condition slots hold a language component (not null, goal or padding)."""
+    return torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)] for row in condition_lists],
+                        device=device)
+
+
 class VideoWorldModel(nn.Module):
     """Args beyond the U-Net config and encoders (each a policy config field of the same name):
     goal_modalities: the multimodal components this model is trained with (subset of GOAL_MODALITIES).
@@ -266,8 +272,7 @@ class VideoWorldModel(nn.Module):
         net = (lambda *a: functional_call(module, self.ema.averaged("grounding."), a, strict=False)) if use_ema else module
         frames = frame[:, None].expand(b, slots, *frame.shape[1:]).reshape(b * slots, *frame.shape[1:])
         maps = net(frames, tokens.reshape(b * slots, *tokens.shape[2:]), mask.reshape(b * slots, -1))
-        is_language = torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)] for row in condition_lists],
-                                   device=maps.device)
+        is_language = language_slots(condition_lists, slots, maps.device)
         return maps.view(b, slots, *maps.shape[1:]) * is_language[:, :, None, None, None].to(maps.dtype)
 
     def grounding_inputs(self, maps: Tensor, condition_lists: list[list[Condition]]) -> Tensor:
@@ -276,8 +281,7 @@ class VideoWorldModel(nn.Module):
         if not self.grounding_teacher_forcing:
             return maps
         slots = maps.shape[1]
-        is_language = torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)]
-                                    for row in condition_lists], device=maps.device)
+        is_language = language_slots(condition_lists, slots, maps.device)
         k = self.grounding_target_channels
         probability = maps[:, :, :k].sigmoid() * is_language[:, :, None, None, None].to(maps.dtype)
         return torch.cat([probability, maps[:, :, k:]], dim=2)
@@ -287,8 +291,7 @@ class VideoWorldModel(nn.Module):
         """``(B, S, G, h, w)`` -> the same shape, every language slot of a row holding the row's canvas: the
         channel-wise maximum of its language slots' maps (logits: the maximum of the probabilities); zeros elsewhere."""
         slots = maps.shape[1]
-        is_language = torch.tensor([[k < len(row) and isinstance(row[k], str) for k in range(slots)]
-                                    for row in condition_lists], device=maps.device)[:, :, None, None, None]
+        is_language = language_slots(condition_lists, slots, maps.device)[:, :, None, None, None]
         lowest = torch.finfo(maps.dtype).min
         canvas = torch.where(is_language, maps, torch.full_like(maps, lowest)).amax(1, keepdim=True)
         return torch.where(is_language, canvas.expand_as(maps), torch.zeros_like(maps))
@@ -349,27 +352,24 @@ class VideoWorldModel(nn.Module):
                       for row, (i, c) in enumerate(zip(instructions, components))]
         language = torch.tensor([isinstance(s, str) for row in chosen for s in row], device=device)  # (M,)
         map_target = forced = canvas = shared_loss = None
-        if self.has_grounding and self.grounding_shared:
-            canvas, shared_loss, whole = self._shared_training_canvas(pixel_future, pixel_frame, instructions, components,
-                                                                      first_frame.shape[-1])
-            if self.grounding_teacher_forcing and bool(language.any()):
-                owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
-                use = language & (torch.rand(len(language), generator=generator, device=device) < self.grounding_teacher_forcing)
-                forced = (use, whole[owner])
-        elif self.has_grounding and bool(language.any()):
-            rows = torch.tensor([k for k, row in enumerate(chosen) for s in row if isinstance(s, str)], device=device)
+        if self.has_grounding and bool(language.any()):
             size = first_frame.shape[-1]
-            if self.grounding_target == "change":
-                map_target = change_map(pixel_future[rows], pixel_frame[rows], size)  # (M_l, 1, h, w)
+            if self.grounding_shared:
+                canvas, shared_loss = self._shared_training_canvas(pixel_future, pixel_frame, instructions, components, size)
+                # every language pass reads the canvas, whose true target is the whole sentence's
+                owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
+                whole = [instructions[k] for k in owner.tolist()]
+                forced_target = self._map_targets(pixel_future, pixel_frame, owner, whole, instructions, components, size)
             else:
-                roles = [condition_role(s, instructions[k], components[k])
-                         for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
-                map_target = role_target(pixel_future[rows], pixel_frame[rows], size, roles)  # (M_l, 2, h, w)
+                rows = [(k, s) for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
+                owner = torch.tensor([k for k, _ in rows], device=device)
+                map_target = self._map_targets(pixel_future, pixel_frame, owner, [s for _, s in rows], instructions,
+                                               components, size)  # (M_l, K, h, w)
+                forced_target = torch.zeros(len(language), *map_target.shape[1:], device=device, dtype=map_target.dtype)
+                forced_target[language] = map_target
             if self.grounding_teacher_forcing:
-                full = torch.zeros(len(language), *map_target.shape[1:], device=device, dtype=map_target.dtype)
-                full[language] = map_target
                 use = language & (torch.rand(len(language), generator=generator, device=device) < self.grounding_teacher_forcing)
-                forced = (use, full)
+                forced = (use, forced_target)
         averaged, maps = self._composed_prediction(noisy, t, first_frame, chosen, goals, context, pixel_frame=pixel_frame,
                                                    forced_maps=forced, shared_maps=canvas)
 
@@ -393,25 +393,28 @@ class VideoWorldModel(nn.Module):
             info["goal_conditions_per_sample"] = sum(isinstance(s, GoalRef) for row in chosen for s in row) / b
         return loss, info
 
+    def _map_targets(self, pixel_future: Tensor, pixel_frame: Tensor, owner: Tensor, conditions: list[str],
+                     instructions: list[str], components: list[list[str]], size: int) -> Tensor:
+        """The grounding target ``(N, K, size, size)`` of language conditions, condition i conditioning clip owner[i]:
+        the change map, or with the roles target the part `condition_role` says the condition names."""
+        if self.grounding_target == "change":
+            return change_map(pixel_future[owner], pixel_frame[owner], size)
+        roles = [condition_role(c, instructions[k], components[k]) for k, c in zip(owner.tolist(), conditions)]
+        return role_target(pixel_future[owner], pixel_frame[owner], size, roles)
+
     def _shared_training_canvas(self, pixel_future: Tensor, pixel_frame: Tensor, instructions: list[str],
-                                components: list[list[str]], size: int) -> tuple[Tensor, Tensor, Tensor]:
+                                components: list[list[str]], size: int) -> tuple[Tensor, Tensor]:
         """`grounding_shared` in training: the canvas of every sample's components ``(B, G, h, w)``, whatever subset
-        the hybrid objective draws (sampling composes them all), the components' map loss, and the canvas's true
-        target ``(B, K, h, w)`` for teacher forcing."""
+        the hybrid objective draws (sampling composes them all), and the components' map loss."""
         rows = [list(c) if c and self.composition == "compositional" else [i] for i, c in zip(instructions, components)]
         tokens, mask = self.encode_conditions(rows)
         maps = self.grounding_maps(rows, tokens, mask, pixel_frame)  # (B, S, G, h, w)
         owner = torch.tensor([k for k, row in enumerate(rows) for _ in row], device=maps.device)
         slot = torch.tensor([j for row in rows for j in range(len(row))], device=maps.device)
-        if self.grounding_target == "change":
-            target = change_map(pixel_future[owner], pixel_frame[owner], size)
-            whole = change_map(pixel_future, pixel_frame, size)
-        else:
-            roles = [condition_role(c, instructions[k], components[k]) for k, row in enumerate(rows) for c in row]
-            target = role_target(pixel_future[owner], pixel_frame[owner], size, roles)
-            whole = role_target(pixel_future, pixel_frame, size, ["whole"] * len(rows))
+        target = self._map_targets(pixel_future, pixel_frame, owner, [c for row in rows for c in row], instructions,
+                                   components, size)
         loss = F.binary_cross_entropy_with_logits(maps[owner, slot, : target.shape[1]], target)
-        return self.shared_canvas(maps, rows)[:, 0], loss, whole
+        return self.shared_canvas(maps, rows)[:, 0], loss
 
     def _composed_prediction(self, noisy: Tensor, t: Tensor, first_frame: Tensor, chosen: list[list[Condition]],
                              goals: dict[str, Tensor] | None, context: tuple[Tensor, ...], use_ema: bool = False,
