@@ -111,3 +111,36 @@ def test_a_world_model_stage_that_adds_grounding_channels_starts_from_the_checkp
         expected = old(noisy, t, first, tokens, mask)
         got = new(noisy, t, first, tokens, mask, grounding=torch.zeros(2, 2, 8, 8))
     assert torch.allclose(got, expected, atol=1e-6)
+
+
+def test_a_composed_stage_from_a_monolithic_checkpoint_keeps_every_weight_and_composes_the_components(tmp_path):
+    """The CPU recipe's stage 3: a monolithic checkpoint loaded with `composition=compositional` and the shared
+    canvas. Nothing is re-initialised; a one-component instruction plans exactly as the monolithic model does, and
+    an instruction of two components is composed from their passes, not read as the sentence."""
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    small = dict(unet_channels=(8, 16), attention_levels=(False, True), norm_groups=4, idm_backbone="small_cnn",
+                 grounding_channels=2, grounding_target="roles")
+    torch.manual_seed(0)
+    mono = RoboDreamerPolicy(config(**small, composition="monolithic"))
+    with torch.no_grad():  # a fresh U-Net's zero-initialised output layer would predict the same for any condition
+        for p in mono.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    mono.save_pretrained(tmp_path / "mono")
+    composed = RoboDreamerPolicy.from_pretrained(
+        tmp_path / "mono", config=config(**small, composition="compositional", grounding_shared=True,
+                                         train_parts=("world_model",)))
+    before, after = mono.state_dict(), composed.state_dict()
+    assert before.keys() == after.keys() and all(torch.equal(before[k], after[k]) for k in before)
+
+    frame = torch.rand(1, 3, 32, 32) * 2 - 1
+    noise = torch.randn(1, 3, 2, 32, 32)
+
+    def plan(policy, text, components):
+        return policy.planner.world_model.sample(frame, [text], [components], 2, 2, 3.0, noise=noise, use_ema=False)
+
+    one = "pick red block"
+    assert torch.allclose(plan(composed, one, [one]), plan(mono, one, [one]), atol=1e-5)
+    two = "move red block near blue block"
+    assert not torch.allclose(plan(composed, two, ["move red block", "near blue block"]),
+                              plan(mono, two, ["move red block", "near blue block"]), atol=1e-4)
