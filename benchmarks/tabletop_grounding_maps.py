@@ -132,7 +132,8 @@ def main(argv: list[str] | None = None) -> dict:
     for checkpoint in args.checkpoint:
         result = score_checkpoint(checkpoint, texts, seeds)
         report["checkpoints"][str(checkpoint)] = result
-        print(checkpoint, "  ".join(f"{k}: {v['hits']}/{v['episodes']} (chance {v['chance']:.2f})" for k, v in result.items()))
+        print(checkpoint, "  ".join(f"{k}: {v['hits']}/{v['episodes']}" + (f" (chance {v['chance']:.2f})" if v["chance"] is not None else "")
+                                    for k, v in result.items()))  # a test no instruction asks for has no chance
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2) + "\n")

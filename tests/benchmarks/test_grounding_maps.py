@@ -36,7 +36,30 @@ def test_seeds_parse_as_a_range_or_a_list(maps):
         maps.parse_seeds("x")
 
 
-def test_a_checkpoint_without_grounding_is_refused_by_name(maps):
-    monolithic = REPO / "checkpoints" / "monolithic_tabletop_cpu"
+def test_a_checkpoint_without_grounding_is_refused_by_name(maps, tmp_path):
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from lerobot_policy_robodreamer import RoboDreamerConfig, RoboDreamerPolicy
+
+    config = RoboDreamerConfig(device="cpu", unet_channels=(8, 16), attention_levels=(False, True), norm_groups=4,
+                               idm_backbone="small_cnn",
+                               input_features={"observation.image": PolicyFeature(FeatureType.VISUAL, (3, 32, 32)),
+                                               "observation.state": PolicyFeature(FeatureType.STATE, (4,))},
+                               output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))})
+    from lerobot.policies.factory import make_pre_post_processors
+
+    RoboDreamerPolicy(config).save_pretrained(tmp_path / "plain")  # grounding_channels=0: the paper's U-Net
+    for processor in make_pre_post_processors(config):
+        processor.save_pretrained(tmp_path / "plain")
     with pytest.raises(SystemExit, match="has no grounding network"):
-        maps.main(["--checkpoint", str(monolithic), "--instructions", "pick red block", "--seeds", "1000"])
+        maps.main(["--checkpoint", str(tmp_path / "plain"), "--instructions", "pick red block", "--seeds", "1000"])
+
+
+def test_the_shipped_checkpoint_scores_a_verb_phrase_without_a_relation(maps, capsys):
+    """An instruction with no relation leaves the relation's tests without episodes; the summary line says so."""
+    report = maps.main(["--checkpoint", str(REPO / "checkpoints" / "robodreamer_tabletop_cpu"),
+                        "--instructions", "pick red block", "--seeds", "1000"])
+    result = next(iter(report["checkpoints"].values()))
+    assert any(v["episodes"] == 0 and v["chance"] is None for v in result.values())
+    assert any(v["episodes"] > 0 for v in result.values())
+    assert "0/0" in capsys.readouterr().out
