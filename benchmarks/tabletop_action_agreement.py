@@ -99,14 +99,10 @@ def score_episode(policy, pre, post, env, text: str, seed: int, every: int, samp
 
 
 def main(argv: list[str] | None = None) -> dict:
-    from tabletop_plan_alignment import DEFAULT_CHECKPOINT, load_policy, parse_instructions
+    from tabletop_plan_alignment import add_episode_arguments, load_policy, parse_instructions, tabletop_episodes
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="a RoboDreamer checkpoint folder")
-    ap.add_argument("--instructions", required=True,
-                    help="comma-separated tabletop instructions or split names (train, test_seen, test_unseen)")
-    ap.add_argument("--episodes-per-instruction", type=int, default=1)
-    ap.add_argument("--seed", type=int, default=1000, help="reset seed of each instruction's first episode (episode k: seed+k)")
+    add_episode_arguments(ap)
     ap.add_argument("--every", type=int, default=12, help="compare at every this many steps of the expert's episode")
     ap.add_argument("--samples", type=int, default=4, help="plans averaged for model_mean")
     ap.add_argument("--guidance-scale", type=float, default=None, help="override the checkpoint's")
@@ -121,8 +117,6 @@ def main(argv: list[str] | None = None) -> dict:
     import torch
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
-
     _, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
     cfg = policy.config
     cfg.plan_with = ("language",)
@@ -131,13 +125,8 @@ def main(argv: list[str] | None = None) -> dict:
     torch.manual_seed(0)
     size = cfg.image_features[cfg.camera_key].shape[-1]
     start, rows = time.time(), []
-    for text in texts:
-        env = RoboDreamerTabletopEnv(task=text, image_size=size)
-        try:
-            for k in range(args.episodes_per_instruction):
-                rows += score_episode(policy, pre, post, env, text, args.seed + k, args.every, args.samples)
-        finally:
-            env.close()
+    for env, text, seed in tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
+        rows += score_episode(policy, pre, post, env, text, seed, args.every, args.samples)
     ckpt = args.checkpoint.resolve()
     report = {**summarise(rows), "checkpoint": str(ckpt.relative_to(REPO)) if ckpt.is_relative_to(REPO) else str(ckpt),
               "command": " ".join(["python", "benchmarks/tabletop_action_agreement.py", *(argv if argv is not None else sys.argv[1:])]),

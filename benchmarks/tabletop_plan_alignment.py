@@ -244,13 +244,33 @@ def summarise(rows: list[dict]) -> dict:
             **groups}
 
 
-def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def add_episode_arguments(ap: argparse.ArgumentParser) -> None:
+    """--checkpoint, --instructions, --episodes-per-instruction and --seed: which episodes of which checkpoint
+    (shared by the diagnostics that play tabletop episodes, e.g. tabletop_action_agreement.py)."""
     ap.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="a RoboDreamer checkpoint folder")
     ap.add_argument("--instructions", required=True,
                     help="comma-separated tabletop instructions or split names (train, test_seen, test_unseen)")
     ap.add_argument("--episodes-per-instruction", type=int, default=1)
     ap.add_argument("--seed", type=int, default=1000, help="reset seed of each instruction's first episode (episode k: seed+k)")
+
+
+def tabletop_episodes(texts: list[str], episodes_per_instruction: int, seed: int, image_size: int):
+    """Yield (env, instruction, seed) for every episode: episodes seed, seed+1, ... of each instruction, on one
+    `RoboDreamerTabletopEnv` per instruction (closed after its episodes); the caller resets it."""
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    for text in texts:
+        env = RoboDreamerTabletopEnv(task=text, image_size=image_size)
+        try:
+            for k in range(episodes_per_instruction):
+                yield env, text, seed + k
+        finally:
+            env.close()
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    add_episode_arguments(ap)
     ap.add_argument("--horizon-frames", type=int, default=None,
                     help="plan frames for the model and the oracle alike (default: the checkpoint's plan_frames)")
     ap.add_argument("--guidance-scale", type=float, default=None, help="override the checkpoint's")
@@ -270,8 +290,6 @@ def main(argv: list[str] | None = None) -> dict:
 
     import torch
 
-    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
-
     cfg = policy.config
     cfg.plan_with = ("language",)  # the composed language components; no goal image is given
     if args.horizon_frames is not None:
@@ -283,16 +301,11 @@ def main(argv: list[str] | None = None) -> dict:
     torch.manual_seed(0)
     size = cfg.image_features[cfg.camera_key].shape[-1]
     start, rows = time.time(), []
-    for text in texts:
-        env = RoboDreamerTabletopEnv(task=text, image_size=size)
-        try:
-            for k in range(args.episodes_per_instruction):
-                rows.append(score_episode(policy, pre, env, text, args.seed + k, oracle_maps=args.oracle_maps))
-                r = rows[-1]
-                print(f"{text:<45} seed {r['seed']}: model {'+' if r['aligned'] else '-'}  "
-                      f"no-change {'+' if r['static_plan_aligned'] else '-'}  oracle {'+' if r['oracle_aligned'] else '-'}", flush=True)
-        finally:
-            env.close()
+    for env, text, seed in tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
+        rows.append(score_episode(policy, pre, env, text, seed, oracle_maps=args.oracle_maps))
+        r = rows[-1]
+        print(f"{text:<45} seed {r['seed']}: model {'+' if r['aligned'] else '-'}  "
+              f"no-change {'+' if r['static_plan_aligned'] else '-'}  oracle {'+' if r['oracle_aligned'] else '-'}", flush=True)
     ckpt = args.checkpoint.resolve()
     report = {**summarise(rows),
               "command": shlex.join(["python", "benchmarks/tabletop_plan_alignment.py", *(sys.argv[1:] if argv is None else argv)]),
