@@ -356,18 +356,19 @@ class VideoWorldModel(nn.Module):
             size = first_frame.shape[-1]
             if self.grounding_shared:
                 canvas, shared_loss = self._shared_training_canvas(pixel_future, pixel_frame, instructions, components, size)
-                # every language pass reads the canvas, whose true target is the whole sentence's
-                owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
-                whole = [instructions[k] for k in owner.tolist()]
-                forced_target = self._map_targets(pixel_future, pixel_frame, owner, whole, instructions, components, size)
             else:
                 rows = [(k, s) for k, row in enumerate(chosen) for s in row if isinstance(s, str)]
                 owner = torch.tensor([k for k, _ in rows], device=device)
                 map_target = self._map_targets(pixel_future, pixel_frame, owner, [s for _, s in rows], instructions,
                                                components, size)  # (M_l, K, h, w)
-                forced_target = torch.zeros(len(language), *map_target.shape[1:], device=device, dtype=map_target.dtype)
-                forced_target[language] = map_target
-            if self.grounding_teacher_forcing:
+            if self.grounding_teacher_forcing:  # the targets a forced row reads, built only when some row may
+                if self.grounding_shared:  # every language pass reads the canvas, whose true target is the sentence's
+                    owner = torch.tensor([k for k, row in enumerate(chosen) for _ in row], device=device)
+                    whole = [instructions[k] for k in owner.tolist()]
+                    forced_target = self._map_targets(pixel_future, pixel_frame, owner, whole, instructions, components, size)
+                else:
+                    forced_target = torch.zeros(len(language), *map_target.shape[1:], device=device, dtype=map_target.dtype)
+                    forced_target[language] = map_target
                 use = language & (torch.rand(len(language), generator=generator, device=device) < self.grounding_teacher_forcing)
                 forced = (use, forced_target)
         averaged, maps = self._composed_prediction(noisy, t, first_frame, chosen, goals, context, pixel_frame=pixel_frame,

@@ -2,12 +2,15 @@
 # The full lerobot-eval of a tabletop checkpoint (issue 19): every instruction of test_unseen and test_seen, EPISODES
 # episodes each (seeds from 1000), the same command for every policy type, then one summary with 95 % Wilson intervals
 # in benchmarks/results/full_eval_NAME.json (the eval folders stay under outputs/full_eval/NAME_SET).
-# Usage: bash benchmarks/recipes/full_eval_cpu.sh CHECKPOINT NAME [EPISODES=3]
+# Usage: bash benchmarks/recipes/full_eval_cpu.sh CHECKPOINT NAME [EPISODES=3] [FLAGS...]
+#   FLAGS: more lerobot-eval flags, e.g. --policy.replan_every=8 (a sweep); RESULTS: the report's folder (default
+#   benchmarks/results, whose full_eval_*.json are the README table's rows).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 CKPT=${1:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
 NAME=${2:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
 EPISODES=${3:-3}
+RESULTS=${RESULTS:-benchmarks/results}
 BIN=.venv/bin
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 mkdir -p outputs/full_eval
@@ -16,16 +19,17 @@ for SET in test_unseen test_seen; do
   rm -rf "outputs/full_eval/${NAME}_$SET"
   $BIN/lerobot-eval --policy.path="$CKPT" --policy.device=cpu --env.type=robodreamer_tabletop --env.task="$TASKS" \
     --eval.n_episodes="$EPISODES" --eval.batch_size=1 --eval.use_async_envs=false --seed=1000 \
-    --env.reward_type=progress --output_dir="outputs/full_eval/${NAME}_$SET" > "outputs/full_eval/${NAME}_$SET.log" 2>&1
+    --env.reward_type=progress --output_dir="outputs/full_eval/${NAME}_$SET" "${@:4}" > "outputs/full_eval/${NAME}_$SET.log" 2>&1
 done
-$BIN/python - "$CKPT" "$NAME" "$EPISODES" <<'PY'
+$BIN/python - "$CKPT" "$NAME" "$EPISODES" "$RESULTS" "${@:4}" <<'PY'
 import importlib.util, json, sys
 from pathlib import Path
-ckpt, name, episodes = sys.argv[1], sys.argv[2], int(sys.argv[3])
+ckpt, name, episodes, results_dir, flags = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5:]
 spec = importlib.util.spec_from_file_location("tabletop_results", "benchmarks/tabletop_results.py")
 results = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(results)
-report = {"command": f"bash benchmarks/recipes/full_eval_cpu.sh {ckpt} {name} {episodes}", "checkpoint": ckpt,
+report = {"command": " ".join([*([f"RESULTS={results_dir}"] if results_dir != "benchmarks/results" else []),
+                                "bash benchmarks/recipes/full_eval_cpu.sh", ckpt, name, str(episodes), *flags]), "checkpoint": ckpt,
           "episodes_per_instruction": episodes, "seed": 1000}
 for split in ("test_unseen", "test_seen"):
     info = json.loads(Path(f"outputs/full_eval/{name}_{split}/eval_info.json").read_text())
@@ -36,6 +40,7 @@ for split in ("test_unseen", "test_seen"):
                      "eval_ep_s": info["overall"]["eval_ep_s"], "instructions": len(per_task),
                      "succeeded": {t: sum(map(bool, m["successes"])) for t, m in per_task.items() if any(m["successes"])}}
     print(name, split, f"{successes}/{n}", f"progress {report[split]['progress']:.3f}", report[split]["succeeded"])
-out = Path(f"benchmarks/results/full_eval_{name}.json")
+out = Path(results_dir) / f"full_eval_{name}.json"
+out.parent.mkdir(parents=True, exist_ok=True)
 out.write_text(json.dumps(report, indent=2) + "\n")
 PY
