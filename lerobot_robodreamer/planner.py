@@ -1,7 +1,8 @@
 """The planner: imagine a video plan with the world model, then read actions off it with inverse dynamics.
 
 Training uses real data for both parts (the video model regresses the future frames of the dataset; the
-inverse-dynamics model regresses the actions between real consecutive frames), as in the paper.
+inverse-dynamics model regresses the actions between real consecutive frames), as in the paper. Optionally (not in
+the paper) the inverse dynamics also learns from the world model's own imagined plans.
 At inference the inverse dynamics reads the imagined frames; the robot state of the first pair is the
 real current state and, for later pairs, the current state again (the imagined future has no state).
 """
@@ -30,6 +31,15 @@ def prepare_frames(images: Tensor, size: int) -> Tensor:
     return (flat.clamp(0, 1) * 2 - 1).reshape(*lead, flat.shape[1], size, size)
 
 
+def masked_action_mse(pred: Tensor, target: Tensor, is_pad: Tensor | None) -> Tensor:
+    """pred, target (N, T, A), is_pad (N, T) or None -> the MSE over the steps that are not padding."""
+    err = (pred - target).pow(2).mean(-1)  # (N, T)
+    if is_pad is None:
+        return err.mean()
+    valid = (~is_pad).to(err.dtype)
+    return (err * valid).sum() / valid.sum().clamp(min=1.0)
+
+
 class RoboDreamerPlanner(nn.Module):
     def __init__(self, world_model: VideoWorldModel, inverse_dynamics: InverseDynamicsModel, frame_stride: int):
         super().__init__()
@@ -52,11 +62,28 @@ class RoboDreamerPlanner(nn.Module):
         frame_b = frames[:, 1:].reshape(b * pairs, *frames.shape[2:])
         pred = self.inverse_dynamics(frame_a, frame_b, states[:, :-1].reshape(b * pairs, -1))  # (B*K, stride, A)
         target = actions.reshape(b * pairs, self.frame_stride, -1)
-        err = (pred - target).pow(2).mean(-1)  # (B*K, stride)
-        if action_is_pad is None:
-            return err.mean()
-        valid = (~action_is_pad).reshape(b * pairs, self.frame_stride).to(err.dtype)
-        return (err * valid).sum() / valid.sum().clamp(min=1.0)
+        is_pad = None if action_is_pad is None else action_is_pad.reshape(b * pairs, self.frame_stride)
+        return masked_action_mse(pred, target, is_pad)
+
+    def imagined_inverse_dynamics_loss(self, frame: Tensor, state: Tensor, actions: Tensor, action_is_pad: Tensor | None,
+                                       instructions: list[str], components: list[list[str]], **sample_kwargs) -> Tensor:
+        """The inverse dynamics on the world model's own plan (not in the paper): masked MSE of the first pair.
+
+        frame (B, C, H, W) in [-1, 1]: the real current frame; state (B, S); actions (B, >= stride, A): the
+        dataset's next actions. The world model imagines a plan from `frame` as at inference (no gradient, eval
+        mode; `sample_kwargs` are `VideoWorldModel.sample`'s), and the IDM learns the dataset's actions from
+        (frame, the plan's first frame): what it reads in the closed loop at ``replan_every <= frame_stride``.
+        So it learns what the world model's imperfect drawings mean instead of extrapolating from exact frames.
+        """
+        was_training = self.world_model.training
+        self.world_model.eval()
+        with torch.no_grad():
+            video = self.world_model.sample(frame, instructions, components, **sample_kwargs)  # (B, C, T, H, W)
+        self.world_model.train(was_training)
+        pred = self.inverse_dynamics(frame, video[:, :, 0], state)  # (B, stride, A)
+        stride = self.frame_stride
+        is_pad = None if action_is_pad is None else action_is_pad[:, :stride]
+        return masked_action_mse(pred, actions[:, :stride], is_pad)
 
     @torch.no_grad()
     def actions_from_plan(self, frame: Tensor, video: Tensor, state: Tensor, num_actions: int) -> Tensor:

@@ -194,6 +194,12 @@ class RoboDreamerConfig(PreTrainedConfig):
     # Training only, not in the paper: Gaussian noise of this std ([-1, 1] pixels) on the future frames the IDM
     # reads, so that it acts on imperfect imagined frames as well as on the dataset's exact ones (0 = off).
     idm_plan_noise: float = 0.0
+    # Training only, not in the paper: weight of a second IDM loss on the world model's own plans. Each step the
+    # (frozen, eval-mode) world model imagines a plan from every sample's current frame, as at inference, and the
+    # IDM learns the dataset's next `frame_stride` actions from (current frame, the plan's first frame). The IDM
+    # then reads what this world model draws, not only exact frames. Costs one plan per sample and step: use it
+    # in an IDM stage (`train_parts=[inverse_dynamics]`) after the world model is trained. 0 = off (the paper).
+    idm_imagined_plan_weight: float = 0.0
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
@@ -260,6 +266,9 @@ class RoboDreamerConfig(PreTrainedConfig):
         self.train_parts = _str_tuple(self.train_parts)
         if not self.train_parts or any(p not in TRAIN_PARTS for p in self.train_parts):
             raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PARTS}. Got {self.train_parts=}.")
+        if not self.idm_imagined_plan_weight >= 0:
+            raise ValueError("idm_imagined_plan_weight weighs the IDM loss on imagined plans, expected >= 0 (0 = off). "
+                             f"Got {self.idm_imagined_plan_weight=}.")
         if not 0 <= self.idm_plan_noise <= 2:
             raise ValueError(f"idm_plan_noise is a std on [-1, 1] pixels, expected in [0, 2]. Got {self.idm_plan_noise=}.")
         if self.idm_backbone not in IMAGE_BACKBONES:

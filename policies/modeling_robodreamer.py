@@ -107,8 +107,17 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             actions = self._require(batch, ACTION)
             idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"),
                                                           plan_noise=cfg.idm_plan_noise)
-            loss = loss + cfg.idm_loss_weight * idm_loss
             info["idm_loss"] = idm_loss.item()
+            if cfg.idm_imagined_plan_weight > 0:  # the IDM on this world model's own plans (not in the paper)
+                tasks, components = self._tasks_and_components(batch, images.shape[0])
+                imagined = self.planner.imagined_inverse_dynamics_loss(
+                    frames[:, 0], states[:, 0], actions, batch.get(f"{ACTION}_is_pad"), tasks, components,
+                    num_frames=cfg.plan_frames, num_inference_steps=cfg.num_inference_steps,
+                    guidance_scale=cfg.guidance_scale, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance,
+                    **self._plan_conditions(batch))
+                info["idm_imagined_loss"] = imagined.item()
+                idm_loss = idm_loss + cfg.idm_imagined_plan_weight * imagined
+            loss = loss + cfg.idm_loss_weight * idm_loss
         return loss, info
 
     @torch.no_grad()

@@ -74,6 +74,48 @@ def test_train_parts_inverse_dynamics_only_never_runs_the_world_model(monkeypatc
     assert all(p.grad is None for p in wm.parameters())
 
 
+def test_the_imagined_plan_loss_trains_the_idm_on_the_world_models_own_first_frame(monkeypatch):
+    policy = make_policy(train_parts=("inverse_dynamics",), idm_imagined_plan_weight=0.5)
+    wm, planner = policy.planner.world_model, policy.planner
+    drawn = torch.rand(2, 3, policy.config.plan_frames, 16, 16) * 2 - 1  # what this "world model" imagines
+    seen = {}
+
+    def sample(frame, instructions, components, **kwargs):
+        seen.update(training=wm.training, grad=torch.is_grad_enabled(), tasks=list(instructions), **kwargs)
+        return drawn
+
+    monkeypatch.setattr(wm, "sample", sample)
+    monkeypatch.setattr(wm, "loss", lambda *a, **k: pytest.fail("the world model trained"))
+    pre, _ = make_robodreamer_pre_post_processors(policy.config)
+    batch = pre(training_batch(policy))
+    policy.train()
+    loss, info = policy(batch)
+    loss.backward()
+    # sampled as at inference (eval mode, no gradient, the inference sampler settings), training mode restored
+    assert seen["training"] is False and seen["grad"] is False and wm.training
+    assert seen["tasks"] == TASKS and seen["num_inference_steps"] == 2 and seen["num_frames"] == 2
+    assert set(info) == {"idm_loss", "idm_imagined_loss"}
+    assert loss.item() == pytest.approx(info["idm_loss"] + 0.5 * info["idm_imagined_loss"])
+    assert all(p.grad is None for p in wm.parameters())
+    # the imagined loss reads (current frame, the plan's FIRST frame) against the first `frame_stride` actions
+    frames = prepare_frames(batch[CAMERA][:, 0], 16)
+    stride = policy.config.frame_stride
+    with torch.no_grad():
+        pred = planner.inverse_dynamics(frames, drawn[:, :, 0], batch[OBS_STATE][:, 0])
+    expected = (pred - batch[ACTION][:, :stride]).pow(2).mean()
+    assert info["idm_imagined_loss"] == pytest.approx(expected.item(), rel=1e-5)
+    drawn[:, :, 1:] = 5.0  # later plan frames do not enter it
+    with torch.no_grad():
+        assert policy(batch)[1]["idm_imagined_loss"] == pytest.approx(expected.item(), rel=1e-5)
+    # padded steps do not count
+    batch[f"{ACTION}_is_pad"][:, 1:stride] = True
+    with torch.no_grad():
+        padded = policy(batch)[1]["idm_imagined_loss"]
+    assert padded == pytest.approx((pred - batch[ACTION][:, :stride]).pow(2).mean(-1)[:, :1].mean().item(), rel=1e-5)
+    with pytest.raises(ValueError, match="idm_imagined_plan_weight"):
+        make_policy(idm_imagined_plan_weight=-1.0)
+
+
 def test_train_parts_world_model_only_skips_the_idm_and_bad_parts_are_named():
     policy = make_policy(train_parts=("world_model",))
     pre, _ = make_robodreamer_pre_post_processors(policy.config)
