@@ -186,6 +186,12 @@ class RoboDreamerConfig(PreTrainedConfig):
     low_res_noise_aug_sample: float = 0.1  # stage >= 1: the same at inference (Imagen's conditioning augmentation)
     cascade_actions_from: str = "last"  # inverse dynamics of the "last" stage on its plan, or of the "base"
 
+    # Initial noise of the plans in the closed loop (not in the paper): "fresh" draws new noise at every re-plan;
+    # "episode" draws it once per episode (at the first plan after `reset()`) and starts every re-plan from it.
+    # DDIM with eta = 0 is deterministic, so similar states then give similar plans: the loop keeps to one of the
+    # plans the model can imagine (which block, which way) instead of switching between them at every re-plan.
+    plan_noise: str = "fresh"
+
     # Inverse dynamics (lerobot_robodreamer.inverse_dynamics)
     idm_hidden_dim: int = 256
     idm_loss_weight: float = 1.0
@@ -266,6 +272,9 @@ class RoboDreamerConfig(PreTrainedConfig):
         self.train_parts = _str_tuple(self.train_parts)
         if not self.train_parts or any(p not in TRAIN_PARTS for p in self.train_parts):
             raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PARTS}. Got {self.train_parts=}.")
+        if self.plan_noise not in ("fresh", "episode"):
+            raise ValueError(f"plan_noise must be 'fresh' (new noise every re-plan) or 'episode' (one draw per episode). "
+                             f"Got {self.plan_noise=!r}.")
         if not self.idm_imagined_plan_weight >= 0:
             raise ValueError("idm_imagined_plan_weight weighs the IDM loss on imagined plans, expected >= 0 (0 = off). "
                              f"Got {self.idm_imagined_plan_weight=}.")

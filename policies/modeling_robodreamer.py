@@ -73,8 +73,10 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         return [p for part in parts for p in part.parameters() if p.requires_grad]
 
     def reset(self) -> None:
-        """Clear the action queue: the next select_action plans anew."""
+        """Clear the action queue (the next select_action plans anew) and, with ``plan_noise="episode"``, the
+        episode's plan noise."""
         self._action_queue: deque[Tensor] = deque()
+        self._episode_noise: Tensor | None = None
 
     def update(self) -> None:
         """Called by lerobot-train after every optimizer step: keep the EMA weights used for sampling."""
@@ -138,6 +140,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             raise ValueError(f"{OBS_STATE} has non-finite values (NaN or inf): {state.tolist()}")
         tasks, components = self._tasks_and_components(batch, image.shape[0])
         frame = prepare_frames(image, cfg.image_size)
+        if noise is None and cfg.plan_noise == "episode":
+            noise = self._episode_plan_noise(frame, generator)
         sampling = dict(generator=generator, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance)
         actions, video = self.planner.plan(
             frame, state, tasks, components,
@@ -156,6 +160,14 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if cfg.save_predicted_video:
             self.last_predicted_latents = video  # (B, C, T, H, W); lerobot-eval concatenates on dim 2
         return actions
+
+    def _episode_plan_noise(self, frame: Tensor, generator: torch.Generator | None) -> Tensor:
+        """The initial plan noise of this episode, drawn at its first plan: ``diffused_shape`` of (B, C, K, S, S)."""
+        shape = self.planner.world_model.diffused_shape((frame.shape[0], frame.shape[1], self.config.plan_frames,
+                                                         *frame.shape[-2:]))
+        if self._episode_noise is None or tuple(self._episode_noise.shape) != tuple(shape):
+            self._episode_noise = torch.randn(shape, generator=generator, device=frame.device)
+        return self._episode_noise
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None,

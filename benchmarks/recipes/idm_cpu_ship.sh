@@ -20,7 +20,7 @@ if ! grep -q "IDM stage of benchmarks/recipes/idm_cpu.sh" "$DEST/training_log.tx
     cp "$SRC/$f" "$DEST/$f"
   done
   { echo "# last stage: the IDM stage of benchmarks/recipes/idm_cpu.sh (lerobot-train, inverse dynamics only, frame_stride 4)"
-    tr '\r' '\n' < "$OUT/train.log" | grep -v '^ *Training:' | sed -n 's/.*\(INFO.*\)/\1/p'; } >> "$DEST/training_log.txt"
+    tr '\r' '\n' < "$OUT/train.log" | sed -n 's/.*\(INFO.*\)/\1/p'; } >> "$DEST/training_log.txt"
   sed -i "s#$PWD/##g" "$DEST/train_config.json"
   # the stage's source path and train_parts are how it was trained, not the model: fine-tuning from the shipped
   # checkpoint trains both parts by default, as a fresh policy does

@@ -42,13 +42,13 @@ done
 { [ -n "$previous" ] && printf '%s\n' "$previous"
   for stage in "${STAGES[@]}"; do
     echo "# world-model stage: benchmarks/recipes/world_model_cpu.sh $stage (lerobot-train, latent world model only)"
-    tr '\r' '\n' < "$stage/train.log" | grep -v '^ *Training:' | sed -n 's/.*\(INFO.*\)/\1/p'
+    tr '\r' '\n' < "$stage/train.log" | sed -n 's/.*\(INFO.*\)/\1/p'
   done
   if [ "$IDM_OUT" = keep ]; then
     echo "# inverse dynamics kept from the first world-model stage's FROM checkpoint (its stage is in the log above)"
   else
     echo "# inverse-dynamics stage: benchmarks/recipes/idm_cpu.sh $IDM_OUT (lerobot-train, inverse dynamics only)"
-    tr '\r' '\n' < "$IDM_OUT/train.log" | grep -v '^ *Training:' | sed -n 's/.*\(INFO.*\)/\1/p'
+    tr '\r' '\n' < "$IDM_OUT/train.log" | sed -n 's/.*\(INFO.*\)/\1/p'
   fi; } > "$DEST/training_log.txt.new"
 mv "$DEST/training_log.txt.new" "$DEST/training_log.txt"
 [ "$IDM_OUT" = keep ] || $BIN/python benchmarks/recipes/swap_inverse_dynamics.py --into "$DEST" --from "$IDM"

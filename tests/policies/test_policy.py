@@ -138,6 +138,19 @@ def test_padded_actions_do_not_count_in_the_idm_loss():
     torch.testing.assert_close(a, b)
 
 
+def test_episode_plan_noise_is_drawn_once_per_episode_and_fresh_noise_at_every_plan():
+    obs = observation()
+    episode = make_policy(plan_noise="episode")
+    first, again = episode.predict_action_chunk(obs), episode.predict_action_chunk(obs)
+    torch.testing.assert_close(first, again)  # same state, same noise: the same plan (DDIM, eta = 0)
+    episode.reset()
+    assert not torch.allclose(first, episode.predict_action_chunk(obs))  # a new episode draws new noise
+    fresh = make_policy()
+    assert not torch.allclose(fresh.predict_action_chunk(obs), fresh.predict_action_chunk(obs))
+    with pytest.raises(ValueError, match="plan_noise"):
+        make_policy(plan_noise="fixed")
+
+
 def test_select_action_replans_every_replan_every_steps(monkeypatch):
     policy = make_policy()
     calls = []
