@@ -259,7 +259,7 @@ class ExpertEpisode:
 
 
 def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: int = 0,
-                  rng: np.random.Generator | None = None) -> ExpertEpisode:
+                  rng: np.random.Generator | None = None, detour_steps: int = 0) -> ExpertEpisode:
     """Run the expert from a just-reset env (whose reset returned `first_obs`) to the end of the episode.
 
     With `retreat_steps`, it keeps acting for up to that many steps after the first success (the
@@ -273,14 +273,30 @@ def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: i
     is not recorded because random actions cannot be read off frames: tried as labelled random motions
     inside demonstrations, they pulled the inverse dynamics' actions towards zero (oracle-plan success 7/16
     -> 1/16, docs/results.md).
+
+    A detour demonstration (`detour_steps` > 0, for the world model, not in the paper): the closed loop's own
+    failure as the lead-in. The gripper heads for another block at the travel height (fingers open or closed,
+    drawn) for 1 to `detour_steps` steps, and the recording starts there, so the episode is the expert
+    finishing from "over the wrong block". Unrecorded, as above.
     """
     base = getattr(env, "unwrapped", env)
     if perturb_steps < 0:
         raise ValueError(f"record_expert: perturb_steps must be >= 0, got {perturb_steps}.")
-    if perturb_steps and rng is None:
-        raise ValueError("record_expert: perturb_steps > 0 needs an rng (np.random.Generator).")
+    if perturb_steps and rng is None or detour_steps and rng is None:
+        raise ValueError("record_expert: perturb_steps or detour_steps > 0 needs an rng (np.random.Generator).")
+    if detour_steps < 0:
+        raise ValueError(f"record_expert: detour_steps must be >= 0, got {detour_steps}.")
     expert = ScriptedExpert(base)
-    if perturb_steps:
+    if detour_steps:
+        positions = base.scene_state().positions
+        wrong = [b for b in positions if b != base.instruction.obj]
+        target = positions[wrong[int(rng.integers(len(wrong)))]]
+        close = bool(rng.integers(2))
+        for _ in range(int(rng.integers(1, detour_steps + 1))):
+            first_obs, _, _, _, info = env.step(expert._over(np.r_[target[:2], HOVER_Z], close))
+            if info["is_success"]:
+                break
+    elif perturb_steps:
         lead_in = [expert.act for _ in range(int(rng.integers(0, PERTURB_LATEST + 1)))]
         lead_in += [lambda: rng.uniform(-1.0, 1.0, 4).astype(np.float32) for _ in range(int(rng.integers(1, perturb_steps + 1)))]
         for act in lead_in:

@@ -224,6 +224,33 @@ def test_resume_with_other_arguments_is_refused(tmp_path, monkeypatch):
         run(out, "--episodes", "2", "--no-video", "--seed", "1", "--resume")
 
 
+def test_detour_demonstrations_start_where_the_gripper_headed_for_a_wrong_block(tmp_path, capsys):
+    """--detour-steps/--detour-fraction: the chosen episodes start with the gripper moved from home at the travel
+    height (towards a block the instruction does not name); the others are the plain demonstrations."""
+    from lerobot_robodreamer.envs.expert import HOVER_Z
+
+    plain, detour = tmp_path / "plain", tmp_path / "detour"
+    run(plain, "--episodes", "6", "--no-video", "--image-size", "32")
+    run(detour, "--episodes", "6", "--no-video", "--image-size", "32", "--detour-steps", "8", "--detour-fraction", "0.5")
+    _, a, _ = columns(plain)
+    _, b, _ = columns(detour)
+    chosen = [make_demos.is_detour_episode(i, 0, 0.5) for i in range(6)]
+    assert 0 < sum(chosen) < 6
+    for i, is_detour in enumerate(chosen):
+        first_a = a[OBS_STATE][np.flatnonzero(a["episode_index"] == i)[0]]
+        first_b = b[OBS_STATE][np.flatnonzero(b["episode_index"] == i)[0]]
+        if is_detour:
+            assert np.linalg.norm(first_b[:2] - first_a[:2]) > 0.01, i  # moved in the plane
+            assert abs(first_b[2] - HOVER_Z) < abs(first_a[2] - HOVER_Z) + 1e-6, i  # towards the travel height
+        else:
+            assert np.array_equal(a[ACTION][a["episode_index"] == i], b[ACTION][b["episode_index"] == i])
+    record = json.loads((detour / make_demos.RECORD_FILE).read_text())
+    assert (record["detour_steps"], record["detour_fraction"]) == (8, 0.5)
+    with pytest.raises(SystemExit):
+        run(tmp_path / "bad", "--episodes", "1", "--detour-steps", "3", "--detour-fraction", "-0.1")
+    assert "--detour-fraction" in capsys.readouterr().err
+
+
 def test_episode_assignment_is_deterministic_and_held_out():
     instructions = load_split()["train"]
     first = [make_demos.episode_instruction(instructions, i, 0) for i in range(2 * len(instructions))]
