@@ -282,7 +282,7 @@ def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: i
     base = getattr(env, "unwrapped", env)
     if perturb_steps < 0:
         raise ValueError(f"record_expert: perturb_steps must be >= 0, got {perturb_steps}.")
-    if perturb_steps and rng is None or detour_steps and rng is None:
+    if (perturb_steps or detour_steps) and rng is None:
         raise ValueError("record_expert: perturb_steps or detour_steps > 0 needs an rng (np.random.Generator).")
     if detour_steps < 0:
         raise ValueError(f"record_expert: detour_steps must be >= 0, got {detour_steps}.")

@@ -2,7 +2,7 @@
 
     robodreamer-make-demos --split train --episodes 600 --output data/tabletop_train [--seed 0]
         [--image-size 64] [--video/--no-video] [--resume] [--shard-size 25] [--perturb-steps 8 --perturb-fraction 0.5]
-        [--detour-steps 12 --detour-fraction 0.4]
+        [--detour-steps 12 --detour-fraction 0.5]
 
 Features: ``observation.image`` (P, P, 3; video or image), ``observation.state`` (4,), ``action`` (4,),
 the instruction as the task of every frame, fps 10, and ``meta/robodreamer_components.json``. After
