@@ -188,8 +188,9 @@ class RoboDreamerConfig(PreTrainedConfig):
 
     # Initial noise of the plans in the closed loop (not in the paper): "fresh" draws new noise at every re-plan;
     # "episode" draws it once per episode (at the first plan after `reset()`) and starts every re-plan from it.
-    # DDIM with eta = 0 is deterministic, so similar states then give similar plans: the loop keeps to one of the
-    # plans the model can imagine (which block, which way) instead of switching between them at every re-plan.
+    # DDIM with eta = 0 is deterministic, so similar states then give similar plans. Measured on the shipped
+    # checkpoints, "episode" lowered closed-loop progress from 0.21 to 0.05: a bad plan then repeats itself
+    # (docs/results.md, session 18). Hence "fresh".
     plan_noise: str = "fresh"
 
     # Inverse dynamics (lerobot_robodreamer.inverse_dynamics)
@@ -205,6 +206,7 @@ class RoboDreamerConfig(PreTrainedConfig):
     # IDM learns the dataset's next `frame_stride` actions from (current frame, the plan's first frame). The IDM
     # then reads what this world model draws, not only exact frames. Costs one plan per sample and step: use it
     # in an IDM stage (`train_parts=[inverse_dynamics]`) after the world model is trained. 0 = off (the paper).
+    # Measured (docs/results.md, session 18): better actions in the expert's states, lower closed-loop progress.
     idm_imagined_plan_weight: float = 0.0
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
