@@ -47,6 +47,7 @@ GRASP_TIMEOUT = 5  # steps of closing without a grasp before re-approaching
 MAX_RETRIES = 3
 RETREAT_STEPS = 6  # demonstrations and goal images: steps of backing off after the first success
 PERTURB_LATEST = 30  # recovery demonstrations: the perturbation comes after up to this many expert steps
+DETOUR_BEFORE = ("lower", "release", "retreat")  # mid-episode detours: the expert's lead-in stops at these phases
 
 
 @dataclass
@@ -259,7 +260,8 @@ class ExpertEpisode:
 
 
 def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: int = 0,
-                  rng: np.random.Generator | None = None, detour_steps: int = 0) -> ExpertEpisode:
+                  rng: np.random.Generator | None = None, detour_steps: int = 0,
+                  detour_latest: int = 0) -> ExpertEpisode:
     """Run the expert from a just-reset env (whose reset returned `first_obs`) to the end of the episode.
 
     With `retreat_steps`, it keeps acting for up to that many steps after the first success (the
@@ -277,23 +279,36 @@ def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: i
     A detour demonstration (`detour_steps` > 0, for the world model, not in the paper): the closed loop's own
     failure as the lead-in. The gripper heads for another block at the travel height (fingers open or closed,
     drawn) for 1 to `detour_steps` steps, and the recording starts there, so the episode is the expert
-    finishing from "over the wrong block". Unrecorded, as above.
+    finishing from "over the wrong block". Unrecorded, as above. With `detour_latest` > 0 the detour comes in
+    mid-episode: the expert first acts for a uniform random number in [0, `detour_latest`] of steps (stopping
+    before it lowers the block, DETOUR_BEFORE), and a block
+    it holds then is carried along (fingers closed, at the carry height), so the episode starts from "carrying
+    it towards the wrong place" as well.
     """
     base = getattr(env, "unwrapped", env)
     if perturb_steps < 0:
         raise ValueError(f"record_expert: perturb_steps must be >= 0, got {perturb_steps}.")
     if (perturb_steps or detour_steps) and rng is None:
         raise ValueError("record_expert: perturb_steps or detour_steps > 0 needs an rng (np.random.Generator).")
-    if detour_steps < 0:
-        raise ValueError(f"record_expert: detour_steps must be >= 0, got {detour_steps}.")
+    if detour_steps < 0 or detour_latest < 0:
+        raise ValueError(f"record_expert: detour_steps and detour_latest must be >= 0, got {detour_steps} and "
+                         f"{detour_latest}.")
     expert = ScriptedExpert(base)
     if detour_steps:
+        info = {"is_success": False}
+        for _ in range(int(rng.integers(0, detour_latest + 1)) if detour_latest else 0):
+            action = expert.act()
+            if expert.done or expert.phase in DETOUR_BEFORE:  # a detour after the block is put down shows nothing
+                break
+            first_obs, _, _, _, info = env.step(action)
         positions = base.scene_state().positions
         wrong = [b for b in positions if b != base.instruction.obj]
         target = positions[wrong[int(rng.integers(len(wrong)))]]
         close = bool(rng.integers(2))
-        for _ in range(int(rng.integers(1, detour_steps + 1))):
-            first_obs, _, _, _, info = env.step(expert._over(np.r_[target[:2], HOVER_Z], close))
+        held = base.grasped is not None
+        close, height = (True, CARRY_Z) if held else (close, HOVER_Z)
+        for _ in range(int(rng.integers(1, detour_steps + 1)) if not info["is_success"] else 0):
+            first_obs, _, _, _, info = env.step(expert._over(np.r_[target[:2], height], close))
             if info["is_success"]:
                 break
     elif perturb_steps:

@@ -2,7 +2,7 @@
 
     robodreamer-make-demos --split train --episodes 600 --output data/tabletop_train [--seed 0]
         [--image-size 64] [--video/--no-video] [--resume] [--shard-size 25] [--perturb-steps 8 --perturb-fraction 0.5]
-        [--detour-steps 12 --detour-fraction 0.5]
+        [--detour-steps 12 --detour-fraction 0.5 [--detour-latest 30]]
 
 Features: ``observation.image`` (P, P, 3; video or image), ``observation.state`` (4,), ``action`` (4,),
 the instruction as the task of every frame, fps 10, and ``meta/robodreamer_components.json``. After
@@ -85,13 +85,14 @@ def is_detour_episode(index: int, seed: int, detour_fraction: float) -> bool:
 
 def generate_episode(env, instruction: str, index: int, seed: int, perturb_steps: int = 0,
                      perturb_fraction: float = 1.0, detour_steps: int = 0,
-                     detour_fraction: float = 0.0) -> tuple[list[dict], int]:
+                     detour_fraction: float = 0.0, detour_latest: int = 0) -> tuple[list[dict], int]:
     """Expert frames of a successful episode (retrying fresh seeds) and the number of failed attempts.
 
     With `perturb_steps`, a `perturb_fraction` of the episodes are recovery demonstrations (`record_expert`):
     the expert finishing from a state reached by its own lead-in and up to `perturb_steps` random actions.
     With `detour_steps`, a `detour_fraction` of them (drawn first) are detour demonstrations instead: the expert
-    finishing after the gripper headed for a wrong block for up to `detour_steps` steps."""
+    finishing after the gripper headed for a wrong block for up to `detour_steps` steps (after up to
+    `detour_latest` expert steps: a detour in mid-episode)."""
     from .expert import RETREAT_STEPS, record_expert
 
     detour = detour_steps > 0 and is_detour_episode(index, seed, detour_fraction)
@@ -100,7 +101,7 @@ def generate_episode(env, instruction: str, index: int, seed: int, perturb_steps
         obs, _ = env.reset(seed=episode_seed(index, attempt, seed), options={"instruction": instruction})
         rng = np.random.default_rng([seed, index, attempt]) if recovery or detour else None
         episode = record_expert(env, obs, retreat_steps=RETREAT_STEPS, perturb_steps=perturb_steps if recovery else 0,
-                                rng=rng, detour_steps=detour_steps if detour else 0)
+                                rng=rng, detour_steps=detour_steps if detour else 0, detour_latest=detour_latest)
         if episode.success:
             hold = np.r_[0.0, 0.0, 0.0, episode.actions[-1][3]].astype(np.float32)  # no-op: keep the gripper
             return [
@@ -123,7 +124,8 @@ def _plan(args: argparse.Namespace, instructions: list[str]) -> dict:
         "video": args.video, "n_distractors": args.n_distractors, "shard_size": args.shard_size,
         "perturb_steps": args.perturb_steps, "perturb_fraction": args.perturb_fraction,
         "repo_id": args.repo_id, "instructions": instructions,
-    } | ({"detour_steps": args.detour_steps, "detour_fraction": args.detour_fraction} if args.detour_steps else {})  # fmt: skip
+    } | ({"detour_steps": args.detour_steps, "detour_fraction": args.detour_fraction} if args.detour_steps else {}) \
+      | ({"detour_latest": args.detour_latest} if args.detour_latest else {})  # fmt: skip
 
 
 def planned_tasks(plan: dict) -> list[str]:
@@ -144,7 +146,7 @@ def _write_shard(env, root: Path, args, plan: dict, tasks: list[str], start: int
         for index in range(start, stop):
             instruction = episode_instruction(plan["instructions"], index, args.seed)
             frames, failed = generate_episode(env, instruction, index, args.seed, args.perturb_steps, args.perturb_fraction,
-                                              args.detour_steps, args.detour_fraction)
+                                              args.detour_steps, args.detour_fraction, args.detour_latest)
             failures += failed
             writer.add_episode(frames, instruction)
             bar.update(1)
@@ -189,6 +191,8 @@ def make_demos(args: argparse.Namespace) -> Path:
     if args.detour_steps < 0 or not 0 <= args.detour_fraction <= 1:
         raise ValueError(f"--detour-steps ({args.detour_steps}) must be >= 0 and --detour-fraction "
                          f"({args.detour_fraction}) in [0, 1].")
+    if args.detour_latest < 0 or (args.detour_latest and not args.detour_steps):
+        raise ValueError(f"--detour-latest ({args.detour_latest}) must be >= 0, and it needs --detour-steps.")
     if args.episodes < 1 or args.shard_size < 1:
         raise ValueError(f"--episodes ({args.episodes}) and --shard-size ({args.shard_size}) must be >= 1.")
     if not 0 <= args.seed < 2**31:
@@ -267,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "for a wrong block for 1..N steps (unrecorded); 0 = none")
     ap.add_argument("--detour-fraction", type=float, default=0.0,
                     help="with --detour-steps, the fraction of episodes that are detour demonstrations")
+    ap.add_argument("--detour-latest", type=int, default=0,
+                    help="with --detour-steps, detours in mid-episode: after 0..N expert steps (unrecorded; a held "
+                         "block is carried along); 0 = from the start")
     ap.add_argument("--repo-id", default="local/robodreamer_tabletop")
     return ap
 

@@ -91,3 +91,32 @@ def test_recovery_demonstrations_start_from_a_perturbed_state():
     with pytest.raises(ValueError, match="perturb_steps must be >= 0"):
         record_expert(env, obs, perturb_steps=-1, rng=rng)
     env.close()
+
+
+def test_mid_episode_detours_carry_the_held_block_towards_a_wrong_one():
+    """detour_latest: the detour comes after up to that many expert steps, so some recordings start with the named
+    block held (carried along, fingers closed) away from the expert's path; the expert still finishes them. From the
+    start (detour_latest=0) no recording starts with a block held."""
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.expert import record_expert
+
+    env = RoboDreamerTabletopEnv(task="move red block near blue block", image_size=32)
+    held_at_start = {}
+    for latest in (0, 30):
+        held, solved = 0, 0
+        for seed in range(8):
+            obs, _ = env.reset(seed=seed)
+            steps = []  # (grasped, tcp) after every env step, the lead-in's included
+            step = env.step
+            env.step = lambda a, step=step: (r := step(a), steps.append((env.grasped, env.tcp.copy())))[0]
+            episode = record_expert(env, obs, detour_steps=6, rng=np.random.default_rng(seed), detour_latest=latest)
+            del env.step
+            start = len(steps) - len(episode.actions) - 1  # the step whose observation the recording starts with
+            held += start >= 0 and steps[start][0] == "red"
+            solved += episode.success
+        held_at_start[latest] = held
+        assert solved >= 7, (latest, solved)
+    assert held_at_start[0] == 0 and held_at_start[30] >= 2, held_at_start
+    with pytest.raises(ValueError, match="detour_latest must be >= 0"):
+        record_expert(env, obs, detour_steps=3, rng=np.random.default_rng(0), detour_latest=-1)
+    env.close()

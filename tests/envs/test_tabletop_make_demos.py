@@ -249,6 +249,9 @@ def test_detour_demonstrations_start_where_the_gripper_headed_for_a_wrong_block(
     with pytest.raises(SystemExit):
         run(tmp_path / "bad", "--episodes", "1", "--detour-steps", "3", "--detour-fraction", "-0.1")
     assert "--detour-fraction" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # mid-episode detours are detours: --detour-latest needs --detour-steps
+        run(tmp_path / "bad2", "--episodes", "1", "--detour-latest", "30")
+    assert "--detour-latest" in capsys.readouterr().err
 
 
 def test_episode_assignment_is_deterministic_and_held_out():
