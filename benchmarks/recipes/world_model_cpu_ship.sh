@@ -16,6 +16,7 @@
 #   world model on the same ones leaves it as it was). LOG_FROM: the training log the new one continues (default
 #   checkpoints/NAME/training_log.txt; the first FROM checkpoint's log when the chain started from another one).
 #   REPLAN: the shipped closed loop's re-planning period in steps (replan_every; default: the training config's).
+#   The pre- and postprocessor (the action and state statistics) come from the inverse dynamics' checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 WM_OUT=${1:?usage: world_model_cpu_ship.sh WM_OUT IDM_OUT [NAME]}
@@ -32,6 +33,16 @@ for f in "$SRC/model.safetensors" "$IDM/model.safetensors"; do
   test -f "$f" || { echo "missing $f: run world_model_cpu.sh and idm_cpu.sh first" >&2; exit 2; }
 done
 mkdir -p "$DEST"
+# The normalizer's action and state statistics belong to the inverse dynamics (the world model reads images only,
+# unnormalized): a world-model stage on other demonstrations (FROM + DATA) recomputes them from its data, and the
+# inverse dynamics' actions would then be unnormalized with statistics it was not trained with. So they come from
+# the inverse dynamics' own checkpoint: IDM_OUT's, or with keep the first stage's FROM (read before DEST is written).
+STATS_FROM="$IDM"
+[ "$IDM_OUT" = keep ] && STATS_FROM=$($BIN/python -c "import json, sys; print(json.load(open(sys.argv[1]))['policy']['pretrained_path'] or sys.argv[2])" \
+  "${STAGES[0]}/train/checkpoints/last/pretrained_model/train_config.json" "$SRC")
+STATS=$(mktemp -d)
+trap 'rm -rf "$STATS"' EXIT
+cp "$STATS_FROM"/policy_*processor*.safetensors "$STATS_FROM"/policy_*processor.json "$STATS/"
 previous=""
 LOG_FROM=${LOG_FROM:-$DEST/training_log.txt}
 [ -f "$LOG_FROM" ] && previous=$(cat "$LOG_FROM")
@@ -39,6 +50,7 @@ for f in config.json model.safetensors train_config.json policy_preprocessor.jso
          policy_preprocessor_step_6_normalizer_processor.safetensors policy_postprocessor_step_0_unnormalizer_processor.safetensors; do
   cp "$SRC/$f" "$DEST/$f"
 done
+cp "$STATS"/* "$DEST/"
 { [ -n "$previous" ] && printf '%s\n' "$previous"
   for stage in "${STAGES[@]}"; do
     echo "# world-model stage: benchmarks/recipes/world_model_cpu.sh $stage (lerobot-train, latent world model only)"
