@@ -6,7 +6,8 @@
    closed-loop episodes on instructions of the compositional split's *unseen* set (combinations of
    components never seen together in training) and writes the rollout videos and the imagined plans
    (`pred_episode_N.mp4`).
-2. One episode is replayed in Python to put the first imagined plan next to what then happened, as a GIF
+2. One episode of an instruction lerobot-eval solved (the first one, if none) is replayed in Python, from seeds
+   1000, 1001, ... (at most 5) until it succeeds, to put its first imagined plan next to what then happened, as a GIF
    (`plan_vs_rollout.gif`: left, the rollout; right, the plan for the same moments).
 3. A results table (`results.md`): success per instruction, from lerobot-eval's `eval_info.json`.
 
@@ -55,19 +56,15 @@ def train_fresh(out: Path, episodes: int, steps: int, seed: int) -> Path:
     return train_dir / "checkpoints" / "last" / "pretrained_model"
 
 
-def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Path) -> dict:
-    """Roll one episode out; GIF of [rollout frame at step k*stride | k-th frame of the first plan]."""
+def roll_out(policy, pre, post, instruction: str, seed: int) -> tuple[list, np.ndarray, bool]:
+    """One closed-loop episode from env seed `seed` (plan noise seeded too): its frames, the first plan decoded to
+    (T, h, w, 3) uint8, and whether it succeeded."""
     import torch
-    from lerobot.policies.factory import make_pre_post_processors
-    from PIL import Image, ImageDraw
 
-    from lerobot_policy_robodreamer import RoboDreamerPolicy
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
 
-    policy = RoboDreamerPolicy.from_pretrained(checkpoint).eval()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
-    policy.config.save_predicted_video = True
     cfg = policy.config
+    policy.reset()
     env = RoboDreamerTabletopEnv(task=instruction, image_size=cfg.image_features[cfg.camera_key].shape[-1])
     obs, _ = env.reset(seed=seed)
     generator = torch.Generator().manual_seed(seed)
@@ -77,13 +74,32 @@ def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Pat
                      "observation.state": torch.from_numpy(obs["agent_pos"]), "task": instruction})
         action = post(policy.select_action(batch, generator=generator))
         if plan is None:
-            plan = policy.decode_predicted_latents(policy.last_predicted_latents)  # (T, h, w, 3) uint8
+            plan = policy.decode_predicted_latents(policy.last_predicted_latents)
         obs, _, terminated, truncated, info = env.step(action[0].numpy())
         rollout.append(obs["pixels"])
         success = success or bool(info["is_success"])
         if terminated or truncated:
             break
     env.close()
+    return rollout, plan, success
+
+
+def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Path, tries: int = 5) -> dict:
+    """Roll episodes out from seeds `seed`, `seed` + 1, ... until one succeeds (at most `tries`); GIF of the
+    first successful one (else the last): [rollout frame at step k*stride | k-th frame of its first plan]."""
+    from lerobot.policies.factory import make_pre_post_processors
+    from PIL import Image, ImageDraw
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    policy = RoboDreamerPolicy.from_pretrained(checkpoint).eval()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
+    policy.config.save_predicted_video = True
+    cfg = policy.config
+    for attempt in range(tries):
+        rollout, plan, success = roll_out(policy, pre, post, instruction, seed + attempt)
+        if success:
+            break
     size = plan.shape[1]
     big = lambda frame: np.asarray(Image.fromarray(frame).resize((size, size), Image.NEAREST))
     frames = []
@@ -95,7 +111,8 @@ def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Pat
         ImageDraw.Draw(canvas).text((size + 4, 2), "imagined" if k else "current", fill=(255, 255, 255))
         frames.append(canvas)
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=600, loop=0)
-    return {"instruction": instruction, "seed": seed, "success": success, "steps": len(rollout) - 1}
+    return {"instruction": instruction, "seed": seed + attempt, "tries": attempt + 1, "success": success,
+            "steps": len(rollout) - 1}
 
 
 def results_table(info: dict) -> str:
@@ -144,8 +161,10 @@ def main() -> None:
     print(table)
 
     gif = out / "plan_vs_rollout.gif"
-    episode = plan_vs_rollout_gif(checkpoint, instructions[0], args.seed, gif)
-    print(f"plan vs rollout for {episode['instruction']!r} (success={episode['success']}): {gif}")
+    solved = [g["task_group"] for g in info["per_task"] if any(g["metrics"]["successes"])]
+    episode = plan_vs_rollout_gif(checkpoint, (solved or instructions)[0], args.seed, gif)  # one lerobot-eval solved
+    print(f"plan vs rollout for {episode['instruction']!r}, seed {episode['seed']} (success={episode['success']}, "
+          f"try {episode['tries']} of up to 5): {gif}")
     print(f"videos: {len(list(eval_dir.rglob('eval_episode_*.mp4')))} rollouts and "
           f"{len(list(eval_dir.rglob('pred_episode_*.mp4')))} imagined plans under {eval_dir / 'videos'}")
     print(f"quick start finished in {(time.time() - start) / 60:.1f} min; everything is under {out}")
