@@ -86,7 +86,8 @@ def roll_out(policy, pre, post, instruction: str, seed: int) -> tuple[list, np.n
 
 def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Path, tries: int = 5) -> dict:
     """Roll episodes out from seeds `seed`, `seed` + 1, ... until one succeeds (at most `tries`); GIF of the
-    first successful one (else the last): [rollout frame at step k*stride | k-th frame of its first plan]."""
+    first successful one (else the last): [rollout frame at step k*stride | k-th frame of its first plan], on to
+    the episode's end."""
     from lerobot.policies.factory import make_pre_post_processors
     from PIL import Image, ImageDraw
 
@@ -103,12 +104,14 @@ def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Pat
     size = plan.shape[1]
     big = lambda frame: np.asarray(Image.fromarray(frame).resize((size, size), Image.NEAREST))
     frames = []
-    for k in range(len(plan) + 1):
+    last = (len(rollout) - 1 + cfg.frame_stride - 1) // cfg.frame_stride  # the rollout goes on after the first plan
+    for k in range(max(len(plan), last) + 1):
         real = big(rollout[min(k * cfg.frame_stride, len(rollout) - 1)])
-        imagined = big(rollout[0]) if k == 0 else plan[k - 1]
+        imagined = big(rollout[0]) if k == 0 else plan[k - 1] if k <= len(plan) else np.full_like(real, 96)
         canvas = Image.fromarray(np.concatenate([real, imagined], axis=1))
-        ImageDraw.Draw(canvas).text((4, 2), f"rollout t={k * cfg.frame_stride}", fill=(255, 255, 255))
-        ImageDraw.Draw(canvas).text((size + 4, 2), "imagined" if k else "current", fill=(255, 255, 255))
+        ImageDraw.Draw(canvas).text((4, 2), f"rollout t={min(k * cfg.frame_stride, len(rollout) - 1)}", fill=(255, 255, 255))
+        label = "current" if k == 0 else "imagined" if k <= len(plan) else "(first plan ended)"
+        ImageDraw.Draw(canvas).text((size + 4, 2), label, fill=(255, 255, 255))
         frames.append(canvas)
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=600, loop=0)
     return {"instruction": instruction, "seed": seed + attempt, "tries": attempt + 1, "success": success,
@@ -163,7 +166,8 @@ def main() -> None:
     gif = out / "plan_vs_rollout.gif"
     solved = [g["task_group"] for g in info["per_task"] if any(g["metrics"]["successes"])]
     episode = plan_vs_rollout_gif(checkpoint, (solved or instructions)[0], args.seed, gif)  # one lerobot-eval solved
-    print(f"plan vs rollout for {episode['instruction']!r}, seed {episode['seed']} (success={episode['success']}, "
+    print(f"plan vs rollout for {episode['instruction']!r}, seed {episode['seed']} (success={episode['success']} "
+          f"in {episode['steps']} steps, "
           f"try {episode['tries']} of up to 5): {gif}")
     print(f"videos: {len(list(eval_dir.rglob('eval_episode_*.mp4')))} rollouts and "
           f"{len(list(eval_dir.rglob('pred_episode_*.mp4')))} imagined plans under {eval_dir / 'videos'}")
