@@ -31,6 +31,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+GIF_TRIES = 5  # the GIF's episode: seeds tried until one succeeds (an instruction lerobot-eval solved)
 
 
 def run(cmd: list[str], log: Path) -> None:
@@ -84,7 +85,7 @@ def roll_out(policy, pre, post, instruction: str, seed: int) -> tuple[list, np.n
     return rollout, plan, success
 
 
-def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Path, tries: int = 5) -> dict:
+def plan_vs_rollout_gif(checkpoint: Path, instruction: str, seed: int, path: Path, tries: int = GIF_TRIES) -> dict:
     """Roll episodes out from seeds `seed`, `seed` + 1, ... until one succeeds (at most `tries`); GIF of the
     first successful one (else the last): [rollout frame at step k*stride | k-th frame of its first plan], on to
     the episode's end."""
@@ -167,8 +168,7 @@ def main() -> None:
     solved = [g["task_group"] for g in info["per_task"] if any(g["metrics"]["successes"])]
     episode = plan_vs_rollout_gif(checkpoint, (solved or instructions)[0], args.seed, gif)  # one lerobot-eval solved
     print(f"plan vs rollout for {episode['instruction']!r}, seed {episode['seed']} (success={episode['success']} "
-          f"in {episode['steps']} steps, "
-          f"try {episode['tries']} of up to 5): {gif}")
+          f"in {episode['steps']} steps, try {episode['tries']} of up to {GIF_TRIES}): {gif}")
     print(f"videos: {len(list(eval_dir.rglob('eval_episode_*.mp4')))} rollouts and "
           f"{len(list(eval_dir.rglob('pred_episode_*.mp4')))} imagined plans under {eval_dir / 'videos'}")
     print(f"quick start finished in {(time.time() - start) / 60:.1f} min; everything is under {out}")
