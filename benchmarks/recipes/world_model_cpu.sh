@@ -7,6 +7,7 @@
 #      one at the decoder's plan layout (8 frames every 4 steps), language components only; the checkpoint's
 #      inverse dynamics (and its text encoder, whose shapes still fit) are kept. A checkpoint every SAVE steps,
 #      for the learning curve (benchmarks/world_model_curve.py).
+#   4. the checkpoints get FROM's action and state statistics back (the inverse dynamics is FROM's).
 # Usage: bash benchmarks/recipes/world_model_cpu.sh OUT STEPS [COMPOSITION=compositional] [SEED=0] [SAVE=STEPS] [ARGS...]
 #   COMPOSITION=monolithic trains the paper's baseline: the same network conditioned on the whole sentence.
 #   ARGS are more lerobot-train flags, e.g. --policy.motion_loss_weight=2.0 --policy.attention_levels=[true,true].
@@ -43,3 +44,11 @@ $BIN/lerobot-train --policy.path="$FROM" --policy.train_parts=[world_model] \
   --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$DATA" --dataset.video_backend=pyav \
   --policy.device=cpu --num_workers=1 --log_freq=50 --wandb.enable=false --policy.push_to_hub=false \
   --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" "${@:6}" 2>&1 | tee "$OUT/train.log"
+# A world-model-only stage keeps FROM's inverse dynamics, so its checkpoints keep FROM's action and state statistics:
+# lerobot-train recomputed them from DATA, and on other demonstrations than the IDM's (the detour stage) the IDM's
+# actions would be unnormalized with statistics it was not trained with (docs/results.md, session 19).
+for ckpt in "$OUT"/train/checkpoints/*/pretrained_model; do
+  for f in "$FROM"/policy_*processor_step_*.safetensors; do
+    if [ -f "$ckpt/$(basename "$f")" ]; then cp "$f" "$ckpt/"; fi
+  done
+done
