@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The full lerobot-eval of a tabletop checkpoint (issue 19): every instruction of test_unseen and test_seen, EPISODES
-# episodes each (seeds from 1000), the same command for every policy type, then one summary with 95 % Wilson intervals
-# in benchmarks/results/full_eval_NAME.json (the eval folders stay under outputs/full_eval/NAME_SET).
+# episodes each (seeds from 1000, or SEED), the same command for every policy type, then one summary with 95 % Wilson
+# intervals in benchmarks/results/full_eval_NAME.json (the eval folders stay under outputs/full_eval/NAME_SET).
 # Usage: bash benchmarks/recipes/full_eval_cpu.sh CHECKPOINT NAME [EPISODES=3] [FLAGS...]
 #   FLAGS: more lerobot-eval flags, e.g. --policy.replan_every=8 (a sweep); RESULTS: the report's folder (default
 #   benchmarks/results, whose full_eval_*.json are the README table's rows); SETS: the sets (default
-#   "test_unseen test_seen"; a screen may take test_unseen alone).
+#   "test_unseen test_seen"; a screen may take test_unseen alone); SEED: the first episode seed (default 1000; another
+#   one is a second evaluation of the same checkpoint, on other episodes).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 CKPT=${1:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
@@ -13,6 +14,7 @@ NAME=${2:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
 EPISODES=${3:-3}
 RESULTS=${RESULTS:-benchmarks/results}
 SETS=${SETS:-test_unseen test_seen}
+SEED=${SEED:-1000}
 BIN=.venv/bin
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 mkdir -p outputs/full_eval
@@ -20,21 +22,23 @@ for SET in $SETS; do
   TASKS=$($BIN/python -c "from lerobot_robodreamer.envs.split import load_split; print(','.join(load_split()['$SET']))")
   rm -rf "outputs/full_eval/${NAME}_$SET"
   $BIN/lerobot-eval --policy.path="$CKPT" --policy.device=cpu --env.type=robodreamer_tabletop --env.task="$TASKS" \
-    --eval.n_episodes="$EPISODES" --eval.batch_size=1 --eval.use_async_envs=false --seed=1000 \
+    --eval.n_episodes="$EPISODES" --eval.batch_size=1 --eval.use_async_envs=false --seed="$SEED" \
     --env.reward_type=progress --output_dir="outputs/full_eval/${NAME}_$SET" "${@:4}" > "outputs/full_eval/${NAME}_$SET.log" 2>&1
 done
-$BIN/python - "$CKPT" "$NAME" "$EPISODES" "$RESULTS" "$SETS" "${@:4}" <<'PY'
+$BIN/python - "$CKPT" "$NAME" "$EPISODES" "$RESULTS" "$SETS" "$SEED" "${@:4}" <<'PY'
 import importlib.util, json, sys
 from pathlib import Path
-ckpt, name, episodes, results_dir, sets, flags = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5].split(), sys.argv[6:]
+ckpt, name, episodes, results_dir, sets, seed, flags = (sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4],
+                                                        sys.argv[5].split(), int(sys.argv[6]), sys.argv[7:])
 spec = importlib.util.spec_from_file_location("tabletop_results", "benchmarks/tabletop_results.py")
 results = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(results)
 env = [f"RESULTS={results_dir}"] if results_dir != "benchmarks/results" else []
 env += [f"SETS='{' '.join(sets)}'"] if sets != ["test_unseen", "test_seen"] else []
+env += [f"SEED={seed}"] if seed != 1000 else []
 report = {"command": " ".join([*env,
                                 "bash benchmarks/recipes/full_eval_cpu.sh", ckpt, name, str(episodes), *flags]), "checkpoint": ckpt,
-          "episodes_per_instruction": episodes, "seed": 1000}
+          "episodes_per_instruction": episodes, "seed": seed}
 for split in sets:
     info = json.loads(Path(f"outputs/full_eval/{name}_{split}/eval_info.json").read_text())
     per_task = {t["task_group"]: t["metrics"] for t in info["per_task"]}  # one task group per instruction
