@@ -33,16 +33,12 @@ for f in "$SRC/model.safetensors" "$IDM/model.safetensors"; do
   test -f "$f" || { echo "missing $f: run world_model_cpu.sh and idm_cpu.sh first" >&2; exit 2; }
 done
 mkdir -p "$DEST"
-# The normalizer's action and state statistics belong to the inverse dynamics (the world model reads images only,
-# unnormalized): a world-model stage on other demonstrations (FROM + DATA) recomputes them from its data, and the
-# inverse dynamics' actions would then be unnormalized with statistics it was not trained with. So they come from
-# the inverse dynamics' own checkpoint: IDM_OUT's, or with keep the first stage's FROM (read before DEST is written).
-STATS_FROM="$IDM"
-[ "$IDM_OUT" = keep ] && STATS_FROM=$($BIN/python -c "import json, sys; print(json.load(open(sys.argv[1]))['policy']['pretrained_path'] or sys.argv[2])" \
-  "${STAGES[0]}/train/checkpoints/last/pretrained_model/train_config.json" "$SRC")
+# The normalizer's action and state statistics belong to the inverse dynamics (the world model reads unnormalized
+# images): they come from IDM_OUT's checkpoint when its IDM is swapped in. With keep, the stages' checkpoints already
+# hold their FROM's (world_model_cpu.sh puts them back), and SRC's are copied below.
 STATS=$(mktemp -d)
 trap 'rm -rf "$STATS"' EXIT
-cp "$STATS_FROM"/policy_*processor*.safetensors "$STATS_FROM"/policy_*processor.json "$STATS/"
+cp "$IDM"/policy_*processor*.safetensors "$IDM"/policy_*processor.json "$STATS/"
 previous=""
 LOG_FROM=${LOG_FROM:-$DEST/training_log.txt}
 [ -f "$LOG_FROM" ] && previous=$(cat "$LOG_FROM")
