@@ -22,6 +22,7 @@ repeated). A video model that learned the dynamics beats the no-change plan on t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import json
 import sys
@@ -102,7 +103,7 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
             if plans == "expert":
                 action = oracle.expert.act()
             else:
-                if plans == "oracle" and not policy._action_queue:  # a re-plan: hand the IDM the expert's future
+                if plans == "oracle" and policy.plans_next_step():  # a re-plan: hand the IDM the expert's future
                     video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
                     if degrade:
                         imperfect = degrade_plan(video, degrade, degrade_generator,
@@ -190,6 +191,11 @@ def main() -> None:
     ap.add_argument("--plan-error", action="store_true", help="also score each episode's first plan against the oracle plan")
     ap.add_argument("--guidance-scale", type=float, default=None, help="override the checkpoint's (a sampler sweep)")
     ap.add_argument("--inference-steps", type=int, default=None, help="DDIM steps; override the checkpoint's")
+    ap.add_argument("--replan-every", type=int, default=None, help="actions per plan; override the checkpoint's")
+    ap.add_argument("--track-plan", action="store_true",
+                    help="follow each plan with the inverse dynamics on the real current frame (policy.track_plan)")
+    ap.add_argument("--plan-lookahead", type=int, default=None,
+                    help="with --track-plan: read the plan frame this many frames beyond the next (policy.plan_lookahead)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
@@ -213,12 +219,20 @@ def main() -> None:
         policy.config.guidance_scale = args.guidance_scale
     if args.inference_steps is not None:
         policy.config.num_inference_steps = args.inference_steps
+    if args.replan_every is not None or args.track_plan or args.plan_lookahead is not None:  # checked as a config is
+        fields = {"replan_every": args.replan_every or policy.config.replan_every,
+                  "track_plan": args.track_plan or policy.config.track_plan,
+                  "plan_lookahead": policy.config.plan_lookahead if args.plan_lookahead is None else args.plan_lookahead}
+        dataclasses.replace(policy.config, **fields)
+        for key, value in fields.items():
+            setattr(policy.config, key, value)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
     image_size = policy.config.image_features[policy.config.camera_key].shape[-1]
     report = {"checkpoint": str(args.checkpoint.resolve().relative_to(REPO)) if args.checkpoint.resolve().is_relative_to(REPO) else str(args.checkpoint),
               "recipe": args.recipe, "episodes_per_instruction": n, "seed": seed, "instructions": sets,
               "command": " ".join(["python", *sys.argv]), "guidance_scale": policy.config.guidance_scale,
-              "num_inference_steps": policy.config.num_inference_steps, "plans": {}}
+              "num_inference_steps": policy.config.num_inference_steps, "replan_every": policy.config.replan_every,
+              "track_plan": policy.config.track_plan, "plan_lookahead": policy.config.plan_lookahead, "plans": {}}
     for spec in args.degrade:
         parse_degrade(spec)  # a malformed spec fails before any episode
     runs = [(plans, None) for plans in args.plans] + [("oracle", spec) for spec in args.degrade]

@@ -40,6 +40,20 @@ def masked_action_mse(pred: Tensor, target: Tensor, is_pad: Tensor | None) -> Te
     return (err * valid).sum() / valid.sum().clamp(min=1.0)
 
 
+def medoid_plan(videos: Tensor) -> Tensor:
+    """videos (N, B, C, T, H, W): N sampled plans per row -> (B, C, T, H, W), each row's medoid.
+
+    The medoid is the sample with the least summed distance (RMS over pixels, not squared, so that one outlier
+    does not pull the choice towards itself) to the others: the plan most of the samples agree on. A wrong plan
+    (another block, a hover) tends to differ from the rest, so this picks against it without any knowledge of
+    the task (not in the paper)."""
+    n, b = videos.shape[:2]
+    flat = videos.reshape(n, b, -1).float()
+    distances = (flat[:, None] - flat[None]).pow(2).mean(-1).sqrt()  # (N, N, B)
+    best = distances.sum(1).argmin(0)  # (B,)
+    return videos[best, torch.arange(b, device=videos.device)]
+
+
 class RoboDreamerPlanner(nn.Module):
     def __init__(self, world_model: VideoWorldModel, inverse_dynamics: InverseDynamicsModel, frame_stride: int):
         super().__init__()
@@ -48,18 +62,29 @@ class RoboDreamerPlanner(nn.Module):
         self.frame_stride = frame_stride
 
     def inverse_dynamics_loss(self, frames: Tensor, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
-                              plan_noise: float = 0.0) -> Tensor:
+                              plan_noise: float = 0.0, max_goal_gap: int = 1) -> Tensor:
         """frames (B, K+1, C, H, W) in [-1, 1], states (B, K+1, S), actions (B, K*stride, A) -> masked MSE.
 
         `plan_noise`: Gaussian noise of that std on the future frames 1..K (what a world model imagines at
-        inference; frame 0 is the real observation), clamped to [-1, 1]."""
+        inference; frame 0 is the real observation), clamped to [-1, 1].
+        `max_goal_gap` > 1 (not in the paper): the pair starting at frame k ends at frame k + g instead of k + 1,
+        g uniform in [1, min(max_goal_gap, K - k)], and the target stays the `stride` actions after frame k. The
+        IDM then also learns to head for a frame further ahead: a subgoal-reaching policy that tolerates a plan
+        whose pace differs from the robot's (SuSIE-style)."""
         if plan_noise > 0:
             future = (frames[:, 1:] + plan_noise * torch.randn_like(frames[:, 1:])).clamp(-1, 1)
             frames = torch.cat([frames[:, :1], future], dim=1)
         b, k1 = frames.shape[:2]
         pairs = k1 - 1
         frame_a = frames[:, :-1].reshape(b * pairs, *frames.shape[2:])
-        frame_b = frames[:, 1:].reshape(b * pairs, *frames.shape[2:])
+        if max_goal_gap > 1:
+            start = torch.arange(pairs, device=frames.device)  # (K,)
+            room = (pairs - start).clamp(max=max_goal_gap)  # the largest gap that stays in the window
+            gap = 1 + (torch.rand(b, pairs, device=frames.device) * room).long().clamp(max=room - 1)  # (B, K)
+            frame_b = frames[torch.arange(b, device=frames.device)[:, None], start + gap]  # (B, K, C, H, W)
+            frame_b = frame_b.reshape(b * pairs, *frames.shape[2:])
+        else:
+            frame_b = frames[:, 1:].reshape(b * pairs, *frames.shape[2:])
         pred = self.inverse_dynamics(frame_a, frame_b, states[:, :-1].reshape(b * pairs, -1))  # (B*K, stride, A)
         target = actions.reshape(b * pairs, self.frame_stride, -1)
         is_pad = None if action_is_pad is None else action_is_pad.reshape(b * pairs, self.frame_stride)
@@ -89,6 +114,8 @@ class RoboDreamerPlanner(nn.Module):
     def actions_from_plan(self, frame: Tensor, video: Tensor, state: Tensor, num_actions: int) -> Tensor:
         """frame (B, C, H, W), plan video (B, C, T, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A)."""
         pairs = math.ceil(num_actions / self.frame_stride)
+        if pairs == 0:  # a caller that reads the plan itself (track_plan)
+            return video.new_zeros(video.shape[0], 0, self.inverse_dynamics.action_dim)
         frames = torch.cat([frame[:, :, None], video], dim=2)  # (B, C, T+1, H, W)
         actions = [self.inverse_dynamics(frames[:, :, k], frames[:, :, k + 1], state) for k in range(pairs)]
         return torch.cat(actions, dim=1)[:, :num_actions]
@@ -97,12 +124,29 @@ class RoboDreamerPlanner(nn.Module):
     def plan(self, frame: Tensor, state: Tensor, instructions: list[str], components: list[list[str]],
              num_actions: int, num_frames: int, num_inference_steps: int, guidance_scale: float,
              generator: torch.Generator | None = None, noise: Tensor | None = None, use_ema: bool = True,
-             batched: bool = True, **condition_kwargs) -> tuple[Tensor, Tensor]:
+             batched: bool = True, samples: int = 1, **condition_kwargs) -> tuple[Tensor, Tensor]:
         """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W).
 
         condition_kwargs: ``goals`` / ``use_language`` of `VideoWorldModel.sample` (multimodal components).
+        samples > 1: imagine that many plans per row in one batch and keep each row's `medoid_plan`.
         """
-        video = self.world_model.sample(frame, instructions, components, num_frames, num_inference_steps,
-                                        guidance_scale, generator=generator, noise=noise, use_ema=use_ema,
-                                        batched=batched, **condition_kwargs)
+        if samples > 1:
+            if noise is not None:
+                raise ValueError("samples > 1 draws its own noise per sample; got a fixed `noise` as well.")
+            b = frame.shape[0]
+
+            def repeat(t: Tensor) -> Tensor:
+                return t.repeat(samples, *[1] * (t.dim() - 1))  # sample-major rows: (s0 b0, s0 b1, ..., s1 b0, ...)
+
+            goals = condition_kwargs.get("goals")
+            if goals is not None:
+                condition_kwargs = {**condition_kwargs, "goals": {m: repeat(g) for m, g in goals.items()}}
+            videos = self.world_model.sample(repeat(frame), instructions * samples, components * samples, num_frames,
+                                             num_inference_steps, guidance_scale, generator=generator,
+                                             use_ema=use_ema, batched=batched, **condition_kwargs)
+            video = medoid_plan(videos.reshape(samples, b, *videos.shape[1:]))
+        else:
+            video = self.world_model.sample(frame, instructions, components, num_frames, num_inference_steps,
+                                            guidance_scale, generator=generator, noise=noise, use_ema=use_ema,
+                                            batched=batched, **condition_kwargs)
         return self.actions_from_plan(frame, video, state, num_actions), video

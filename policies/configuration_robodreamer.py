@@ -208,6 +208,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     # in an IDM stage (`train_parts=[inverse_dynamics]`) after the world model is trained. 0 = off (the paper).
     # Measured (docs/results.md, session 18): better actions in the expert's states, lower closed-loop progress.
     idm_imagined_plan_weight: float = 0.0
+    # Training only, not in the paper: the IDM reads (frame k, frame k + g) for g uniform in [1, idm_goal_gap]
+    # (within the plan window) and learns the actions after frame k, so that it also heads for a plan frame further
+    # ahead (`plan_lookahead`). 1 = consecutive frames only (the paper).
+    idm_goal_gap: int = 1
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
@@ -217,6 +221,18 @@ class RoboDreamerConfig(PreTrainedConfig):
 
     # Closed-loop control
     replan_every: int = 4  # actions executed from one plan before re-planning (<= plan_frames * frame_stride)
+    # Not in the paper: how the actions of one plan are read when `replan_every > frame_stride`. False (the
+    # paper's UniPi-style reading): all of them at the re-plan, from the plan's consecutive frame pairs and the
+    # state of the re-plan. True: every `frame_stride` steps the inverse dynamics reads (the *real* current
+    # frame and state, the plan's next frame), so the loop follows one imagined plan and corrects its own drift.
+    track_plan: bool = False
+    # Not in the paper: imagine this many plans at every re-plan (one batch) and follow the medoid, the plan the
+    # others agree with most (`planner.medoid_plan`). 1 = one plan, as in the paper.
+    plan_samples: int = 1
+    # Not in the paper, with track_plan: the inverse dynamics reads the plan frame this many frames beyond the next
+    # one (capped at the plan's last frame), a subgoal further ahead. 0 = the next frame. Train the IDM with
+    # idm_goal_gap > plan_lookahead for it.
+    plan_lookahead: int = 0
     save_predicted_video: bool = False  # lerobot-eval writes the imagined plans as pred_episode_N.mp4
 
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -271,6 +287,20 @@ class RoboDreamerConfig(PreTrainedConfig):
                 f"replan_every must be in [1, plan_frames * frame_stride = {self.plan_frames * self.frame_stride}]. "
                 f"Got {self.replan_every=}."
             )
+        if self.track_plan and self.replan_every % self.frame_stride:
+            raise ValueError(
+                f"track_plan reads {self.frame_stride=} actions per plan frame, so replan_every must be a multiple of "
+                f"frame_stride. Got {self.replan_every=}."
+            )
+        if not 1 <= self.idm_goal_gap <= self.plan_frames or self.plan_lookahead < 0:
+            raise ValueError(f"idm_goal_gap must be in [1, plan_frames = {self.plan_frames}] and plan_lookahead >= 0. "
+                             f"Got {self.idm_goal_gap=}, {self.plan_lookahead=}.")
+        if self.plan_lookahead and not self.track_plan:
+            raise ValueError(f"plan_lookahead sets which plan frame track_plan reads; it needs track_plan=true. "
+                             f"Got {self.plan_lookahead=} with {self.track_plan=}.")
+        if self.plan_samples < 1 or (self.plan_samples > 1 and self.plan_noise == "episode"):
+            raise ValueError(f"plan_samples must be >= 1, and 1 with plan_noise='episode' (whose one noise would give "
+                             f"identical samples). Got {self.plan_samples=}, {self.plan_noise=!r}.")
         self.train_parts = _str_tuple(self.train_parts)
         if not self.train_parts or any(p not in TRAIN_PARTS for p in self.train_parts):
             raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PARTS}. Got {self.train_parts=}.")

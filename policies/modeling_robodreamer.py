@@ -73,10 +73,12 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         return [p for part in parts for p in part.parameters() if p.requires_grad]
 
     def reset(self) -> None:
-        """Clear the action queue (the next select_action plans anew) and, with ``plan_noise="episode"``, the
-        episode's plan noise."""
+        """Clear the action queue (the next select_action plans anew), the plan `track_plan` follows and, with
+        ``plan_noise="episode"``, the episode's plan noise."""
         self._action_queue: deque[Tensor] = deque()
         self._episode_noise: Tensor | None = None
+        self._tracked_plan: Tensor | None = None  # track_plan: the plan being followed, (B, C, T, H, W)
+        self._tracked_frames = 0  # how many of its frames the loop has read
 
     def update(self) -> None:
         """Called by lerobot-train after every optimizer step: keep the EMA weights used for sampling."""
@@ -108,7 +110,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             states = self._require(batch, OBS_STATE)[:, :k1]
             actions = self._require(batch, ACTION)
             idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"),
-                                                          plan_noise=cfg.idm_plan_noise)
+                                                          plan_noise=cfg.idm_plan_noise, max_goal_gap=cfg.idm_goal_gap)
             info["idm_loss"] = idm_loss.item()
             if cfg.idm_imagined_plan_weight > 0:  # the IDM on this world model's own plans (not in the paper)
                 tasks, components = self._tasks_and_components(batch, images.shape[0])
@@ -125,7 +127,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None,
                              generator: torch.Generator | None = None) -> Tensor:
-        """Plan from the current observation: (B, replan_every, A) normalised actions."""
+        """Plan from the current observation: (B, replan_every, A) normalised actions ((B, frame_stride, A) with
+        ``track_plan``, which keeps the plan and reads the rest of its actions in later `select_action` calls)."""
         cfg = self.config
         key = cfg.camera_key
         image = self._require(batch, key)
@@ -143,12 +146,14 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if noise is None and cfg.plan_noise == "episode":
             noise = self._episode_plan_noise(frame, generator)
         sampling = dict(generator=generator, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance)
+        num_actions = 0 if cfg.track_plan else cfg.replan_every  # track_plan reads the plan itself, below
         actions, video = self.planner.plan(
             frame, state, tasks, components,
-            num_actions=cfg.replan_every, num_frames=cfg.plan_frames,
+            num_actions=num_actions, num_frames=cfg.plan_frames,
             num_inference_steps=cfg.num_inference_steps, guidance_scale=cfg.guidance_scale,
-            noise=noise, **sampling, **self._plan_conditions(batch),
+            noise=noise, samples=cfg.plan_samples, **sampling, **self._plan_conditions(batch),
         )
+        actions_video = video  # the plan the actions are read from (the base stage's or the cascade's last)
         for stage in self.super_resolution_stages():  # the cascade: refine the plan stage by stage
             scfg = stage.config
             stage.to(image.device)
@@ -156,7 +161,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             video = refine_plan(stage.planner.world_model, video, frame, tasks, components, scfg.num_inference_steps,
                                 scfg.guidance_scale, **sampling, **stage._plan_conditions(batch))
             if cfg.cascade_actions_from == "last":
-                actions = stage.planner.actions_from_plan(frame, video, state, cfg.replan_every)
+                actions = stage.planner.actions_from_plan(frame, video, state, num_actions)
+                actions_video = video
+        if cfg.track_plan:  # the first actions, like the later ones, from the real frame and the plan's next frame
+            self._tracked_plan, self._tracked_frames = actions_video, 0
+            actions = self._follow_tracked_plan(batch)
         if cfg.save_predicted_video:
             self.last_predicted_latents = video  # (B, C, T, H, W); lerobot-eval concatenates on dim 2
         return actions
@@ -175,9 +184,38 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         """One action per environment, (B, A); plans again every `replan_every` steps (closed loop)."""
         self.eval()
         if not self._action_queue:
-            chunk = self.predict_action_chunk(batch, noise=noise, generator=generator)
+            if self.plans_next_step():
+                chunk = self.predict_action_chunk(batch, noise=noise, generator=generator)
+            else:
+                chunk = self._follow_tracked_plan(batch)
             self._action_queue.extend(chunk.transpose(0, 1))
         return self._action_queue.popleft()
+
+    def plans_next_step(self) -> bool:
+        """Whether the next `select_action` imagines a new plan (otherwise it reads queued actions or, with
+        ``track_plan``, the next frame of the plan it follows)."""
+        if self._action_queue:
+            return False
+        cfg = self.config
+        return not cfg.track_plan or self._tracked_plan is None or \
+            self._tracked_frames * cfg.frame_stride >= cfg.replan_every
+
+    @torch.no_grad()
+    def _follow_tracked_plan(self, batch: dict[str, Tensor]) -> Tensor:
+        """``track_plan``: (B, frame_stride, A) normalised actions from (the real current frame and state, the
+        followed plan's next frame), read by the inverse dynamics that made the plan's first actions."""
+        cfg = self.config
+        image = self._require(batch, cfg.camera_key)
+        image = image[:, -1] if image.dim() == 5 else image
+        state = self._require(batch, OBS_STATE)
+        state = state[:, -1] if state.dim() == 3 else state
+        stages = self.super_resolution_stages()
+        reader = stages[-1] if stages and cfg.cascade_actions_from == "last" else self
+        frame = prepare_frames(image, reader.config.image_size)
+        last = self._tracked_plan.shape[2] - 1
+        target = self._tracked_plan[:, :, min(self._tracked_frames + cfg.plan_lookahead, last)]  # (B, C, H, W)
+        self._tracked_frames += 1
+        return reader.planner.inverse_dynamics(frame, target, state)
 
     def generate_model_card(self, *args, **kwargs):
         """LeRobot's card template, with what RoboDreamer is and the paper link (see model_card.py)."""

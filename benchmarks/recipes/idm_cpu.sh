@@ -5,7 +5,8 @@
 #   2. lerobot-train of the inverse dynamics alone (the world model is kept and never run) at the new plan
 #      layout, frame_stride 4 (4 actions per frame pair, re-planning every 4 steps), <= 60 min;
 #   3. the closed loop on oracle plans (a perfect world model), 8 instructions x 4 episodes per set.
-# Usage: bash benchmarks/recipes/idm_cpu.sh [OUT=outputs/idm] [STEPS=2000] [SEED=0]
+# Usage: bash benchmarks/recipes/idm_cpu.sh [OUT=outputs/idm] [STEPS=2000] [SEED=0] [FLAGS...]
+#   FLAGS: more lerobot-train flags, e.g. --policy.idm_goal_gap=8 (pairs up to 8 frames apart, not in the paper).
 # It starts from FROM (default: the shipped checkpoint), so a second run continues the shipped IDM (use another
 # SEED, so that it does not replay the first run's batches). The shipped IDM's single timed run started from the
 # checkpoint of commit a16a375, as the first stage did:
@@ -30,6 +31,6 @@ $BIN/lerobot-train --policy.path="$FROM" --policy.train_parts=[inverse_dynamics]
   --policy.frame_stride=4 --policy.replan_every=4 \
   --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$OUT/data" --dataset.video_backend=pyav \
   --policy.device=cpu --num_workers="$NUM_WORKERS" --log_freq=100 --wandb.enable=false --policy.push_to_hub=false \
-  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=64 --save_freq="$STEPS" --seed="$SEED" 2>&1 | tee "$OUT/train.log"
+  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=64 --save_freq="$STEPS" --seed="$SEED" "${@:4}" 2>&1 | tee "$OUT/train.log"
 $BIN/python benchmarks/tabletop_oracle_plans.py --checkpoint "$OUT/train/checkpoints/last/pretrained_model" \
   --plans oracle --episodes-per-instruction 4 --out "$OUT/oracle_plans.json"

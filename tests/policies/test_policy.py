@@ -169,6 +169,119 @@ def test_select_action_replans_every_replan_every_steps(monkeypatch):
     assert len(calls) == 4
 
 
+def test_track_plan_follows_one_plan_with_the_real_current_frame(monkeypatch):
+    policy = make_policy(plan_frames=4, frame_stride=3, replan_every=9, track_plan=True)
+    plans, reads = [], []
+    original_chunk, original_idm = policy.predict_action_chunk, policy.planner.inverse_dynamics.forward
+
+    def counting(batch, **kw):
+        plans.append(1)
+        return original_chunk(batch, **kw)
+
+    def recording(frame_a, frame_b, state):
+        reads.append((frame_a.clone(), frame_b.clone(), state.clone()))
+        return original_idm(frame_a, frame_b, state)
+
+    monkeypatch.setattr(policy, "predict_action_chunk", counting)
+    monkeypatch.setattr(policy.planner.inverse_dynamics, "forward", recording)
+    observations = [observation() for _ in range(10)]
+    actions = []
+    for step, obs in enumerate(observations):
+        assert policy.plans_next_step() == (step in (0, 9))
+        actions.append(policy.select_action(obs))
+    assert all(a.shape == (2, 4) and torch.isfinite(a).all() for a in actions)
+    assert len(plans) == 2  # steps 0 and 9: one plan per replan_every steps
+    assert len(reads) == 4  # one read per frame_stride steps: 0, 3, 6 on the first plan, 9 on the second
+    for (frame_a, _, state), step in zip(reads, (0, 3, 6, 9)):
+        # the real current frame and state, not the plan's previous frame and the state of the re-plan
+        torch.testing.assert_close(frame_a, prepare_frames(observations[step][CAMERA], 16))
+        torch.testing.assert_close(state, observations[step][OBS_STATE])
+    plan = policy._tracked_plan  # the second plan, of which frame 0 was read at step 9
+    torch.testing.assert_close(reads[3][1], plan[:, :, 0])
+    assert policy._tracked_frames == 1 and plan.shape[2] == 4
+    policy.reset()
+    assert policy.plans_next_step() and policy._tracked_plan is None
+    with pytest.raises(ValueError, match="multiple of frame_stride"):
+        make_policy(frame_stride=3, replan_every=5, track_plan=True)
+
+
+def test_plan_lookahead_reads_a_later_plan_frame_capped_at_the_last(monkeypatch):
+    policy = make_policy(plan_frames=4, frame_stride=3, replan_every=12, track_plan=True, plan_lookahead=2)
+    targets = []
+    original = policy.planner.inverse_dynamics.forward
+    monkeypatch.setattr(policy.planner.inverse_dynamics, "forward",
+                        lambda a, b, s: targets.append(b.clone()) or original(a, b, s))
+    for _ in range(12):
+        policy.select_action(observation())
+    plan = policy._tracked_plan
+    for target, frame in zip(targets, (2, 3, 3, 3)):  # frames 0+2, 1+2, then the last one (3)
+        torch.testing.assert_close(target, plan[:, :, frame])
+    with pytest.raises(ValueError, match="plan_lookahead"):
+        make_policy(plan_lookahead=1)  # without track_plan
+
+
+def test_idm_goal_gap_pairs_each_frame_with_one_further_ahead_in_the_window():
+    policy = make_policy(plan_frames=4, frame_stride=3, idm_goal_gap=3)
+    k = 4
+    frames = torch.arange(k + 1, dtype=torch.float32).view(1, k + 1, 1, 1, 1).expand(64, k + 1, 3, 16, 16).contiguous()
+    seen = []
+    original = policy.planner.inverse_dynamics.forward
+
+    def recording(frame_a, frame_b, state):
+        seen.append((frame_a[:, 0, 0, 0], frame_b[:, 0, 0, 0]))
+        return original(frame_a, frame_b, state)
+
+    policy.planner.inverse_dynamics.forward = recording
+    loss = policy.planner.inverse_dynamics_loss(frames, torch.rand(64, k + 1, 4), torch.rand(64, k * 3, 4), None,
+                                                max_goal_gap=3)
+    assert torch.isfinite(loss)
+    (start, end), = seen
+    gap = end - start
+    assert start.tolist() == list(range(k)) * 64  # every frame of the window starts one pair, in order
+    assert gap.min() >= 1 and bool(((start + gap) <= k).all())  # forwards, and inside the window
+    assert gap.max() == 3 and set(gap[start == 3].tolist()) == {1.0}  # up to the cap; the last pair has one choice
+    with pytest.raises(ValueError, match="idm_goal_gap"):
+        make_policy(plan_frames=4, idm_goal_gap=5)
+
+
+def test_medoid_plan_keeps_the_sample_the_others_agree_with():
+    from lerobot_robodreamer.planner import medoid_plan
+
+    torch.manual_seed(0)
+    centre = torch.rand(2, 3, 2, 4, 4)  # (B, C, T, H, W)
+    near = [centre + 0.05 * torch.randn_like(centre) for _ in range(3)]  # three plans that agree
+    outlier = centre.flip(-1)  # a plan unlike the rest (another block moved)
+    videos = torch.stack([near[0], outlier, near[1], near[2]])  # (N=4, B, ...)
+    videos[:, 1] = videos[[1, 2, 0, 3], 1]  # row 1 has its outlier at sample 0
+    chosen = medoid_plan(videos)
+    assert chosen.shape == (2, 3, 2, 4, 4)
+    for row in range(2):
+        distances = [(chosen[row] - plan[row]).abs().max().item() for plan in near]
+        assert min(distances) == 0.0, f"row {row} kept the outlier"
+    assert torch.equal(medoid_plan(videos[:1]), videos[0])  # one sample: itself
+
+
+def test_plan_samples_images_several_plans_in_one_batch_and_follows_their_medoid(monkeypatch):
+    policy = make_policy(plan_samples=3)
+    seen = []
+    original = policy.planner.world_model.sample
+
+    def recording(first_frame, instructions, components, *args, **kwargs):
+        video = original(first_frame, instructions, components, *args, **kwargs)
+        seen.append((list(instructions), video))
+        return video
+
+    monkeypatch.setattr(policy.planner.world_model, "sample", recording)
+    actions = policy.predict_action_chunk(observation(), generator=torch.Generator().manual_seed(0))
+    assert actions.shape == (2, 5, 4) and torch.isfinite(actions).all()
+    (instructions, videos), = seen
+    assert instructions == TASKS * 3 and videos.shape[0] == 6  # sample-major rows, one world-model call
+    with pytest.raises(ValueError, match="plan_samples"):
+        make_policy(plan_samples=2, plan_noise="episode")
+    with pytest.raises(ValueError, match="plan_samples"):
+        make_policy(plan_samples=0)
+
+
 def test_plans_are_deterministic_for_a_fixed_generator():
     policy = make_policy()
     obs = observation()
