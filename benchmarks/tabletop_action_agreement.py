@@ -7,7 +7,8 @@ the expert's own episodes.
 
 The scripted expert plays each episode (seeds ``seed, seed+1, ...``). Every ``--every`` steps, at the state it has
 reached, the checkpoint plans as lerobot-eval's re-plan does (pre-processor, `predict_action_chunk`,
-post-processor) and its first ``replan_every`` actions are compared with the expert's next ones from the same state
+post-processor) and its first ``replan_every`` actions (``frame_stride`` with ``track_plan``: what one re-plan reads
+from its own state) are compared with the expert's next ones from the same state
 (a look-ahead copy; the episode is restored exactly), for three sources of the plan:
 
 - ``oracle``: the expert's look-ahead frames as the plan (the inverse dynamics alone; its ceiling);
@@ -67,11 +68,12 @@ def score_episode(policy, pre, post, env, text: str, seed: int, every: int, samp
     lookahead = ExpertLookahead(env)
     lookahead.reset()
     rows = []
+    horizon = cfg.frame_stride if cfg.track_plan else cfg.replan_every  # the actions one plan call returns
     for step in range(env._max_episode_steps):
         if step % every == 0:
             snap, expert = env.snapshot(), copy.copy(lookahead.expert)
             expert_actions = []
-            for _ in range(cfg.replan_every):
+            for _ in range(horizon):
                 expert_actions.append(expert.act())
                 env.step(expert_actions[-1])
             env.restore(snap)
@@ -79,7 +81,7 @@ def score_episode(policy, pre, post, env, text: str, seed: int, every: int, samp
             batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
 
             def chunk(generator=None):
-                return post(policy.predict_action_chunk(batch, generator=generator)).reshape(cfg.replan_every, -1).numpy()
+                return post(policy.predict_action_chunk(batch, generator=generator)).reshape(horizon, -1).numpy()
 
             video = oracle_video(lookahead.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
             world_model.sample = lambda *a, _v=video, **k: _v
