@@ -130,17 +130,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         """Plan from the current observation: (B, replan_every, A) normalised actions ((B, frame_stride, A) with
         ``track_plan``, which keeps the plan and reads the rest of its actions in later `select_action` calls)."""
         cfg = self.config
-        key = cfg.camera_key
-        image = self._require(batch, key)
-        if image.dim() == 5:  # (B, 1, C, H, W) from a one-step observation history
-            image = image[:, -1]
-        if image.dim() != 4:
-            raise ValueError(f"{key} must be (B, C, H, W) at inference. Got {tuple(image.shape)}.")
-        self._check_image_shape(key, image.shape[-3:])
-        state = self._require(batch, OBS_STATE)
-        state = state[:, -1] if state.dim() == 3 else state
-        if not torch.isfinite(state).all():
-            raise ValueError(f"{OBS_STATE} has non-finite values (NaN or inf): {state.tolist()}")
+        image, state = self._current_observation(batch)
         tasks, components = self._tasks_and_components(batch, image.shape[0])
         frame = prepare_frames(image, cfg.image_size)
         if noise is None and cfg.plan_noise == "episode":
@@ -205,10 +195,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         """``track_plan``: (B, frame_stride, A) normalised actions from (the real current frame and state, the
         followed plan's next frame), read by the inverse dynamics that made the plan's first actions."""
         cfg = self.config
-        image = self._require(batch, cfg.camera_key)
-        image = image[:, -1] if image.dim() == 5 else image
-        state = self._require(batch, OBS_STATE)
-        state = state[:, -1] if state.dim() == 3 else state
+        image, state = self._current_observation(batch)
         stages = self.super_resolution_stages()
         reader = stages[-1] if stages and cfg.cascade_actions_from == "last" else self
         frame = prepare_frames(image, reader.config.image_size)
@@ -283,6 +270,21 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if key not in batch:
             raise KeyError(f"RoboDreamer expects {key!r} in the batch; it has {sorted(k for k in batch if isinstance(k, str))}.")
         return batch[key]
+
+    def _current_observation(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """An inference batch -> its checked camera image (B, C, H, W) in [0, 1] and state (B, S)."""
+        key = self.config.camera_key
+        image = self._require(batch, key)
+        if image.dim() == 5:  # (B, 1, C, H, W) from a one-step observation history
+            image = image[:, -1]
+        if image.dim() != 4:
+            raise ValueError(f"{key} must be (B, C, H, W) at inference. Got {tuple(image.shape)}.")
+        self._check_image_shape(key, image.shape[-3:])
+        state = self._require(batch, OBS_STATE)
+        state = state[:, -1] if state.dim() == 3 else state
+        if not torch.isfinite(state).all():
+            raise ValueError(f"{OBS_STATE} has non-finite values (NaN or inf): {state.tolist()}")
+        return image, state
 
     def _check_image_shape(self, key: str, chw: torch.Size) -> None:
         expected = tuple(self.config.image_features[key].shape)
