@@ -70,7 +70,8 @@ class RoboDreamerPlanner(nn.Module):
         `max_goal_gap` > 1 (not in the paper): the pair starting at frame k ends at frame k + g instead of k + 1,
         g uniform in [1, min(max_goal_gap, K - k)], and the target stays the `stride` actions after frame k. The
         IDM then also learns to head for a frame further ahead: a subgoal-reaching policy that tolerates a plan
-        whose pace differs from the robot's (SuSIE-style)."""
+        whose pace differs from the robot's (SuSIE-style). Each pair's g goes to the IDM, which reads it when it was
+        built with ``max_gap`` (``idm_gap_input``)."""
         if plan_noise > 0:
             future = (frames[:, 1:] + plan_noise * torch.randn_like(frames[:, 1:])).clamp(-1, 1)
             frames = torch.cat([frames[:, :1], future], dim=1)
@@ -84,8 +85,10 @@ class RoboDreamerPlanner(nn.Module):
             frame_b = frames[torch.arange(b, device=frames.device)[:, None], start + gap]  # (B, K, C, H, W)
             frame_b = frame_b.reshape(b * pairs, *frames.shape[2:])
         else:
+            gap = torch.ones(b, pairs, dtype=torch.long, device=frames.device)
             frame_b = frames[:, 1:].reshape(b * pairs, *frames.shape[2:])
-        pred = self.inverse_dynamics(frame_a, frame_b, states[:, :-1].reshape(b * pairs, -1))  # (B*K, stride, A)
+        pred = self.inverse_dynamics(frame_a, frame_b, states[:, :-1].reshape(b * pairs, -1),
+                                     gap.reshape(b * pairs))  # (B*K, stride, A)
         target = actions.reshape(b * pairs, self.frame_stride, -1)
         is_pad = None if action_is_pad is None else action_is_pad.reshape(b * pairs, self.frame_stride)
         return masked_action_mse(pred, target, is_pad)

@@ -212,6 +212,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     # (within the plan window) and learns the actions after frame k, so that it also heads for a plan frame further
     # ahead (`plan_lookahead`). 1 = consecutive frames only (the paper).
     idm_goal_gap: int = 1
+    # Not in the paper: the IDM also reads how many frames ahead its second frame is (1..idm_goal_gap; at training
+    # the pair's gap, in the closed loop the gap to the plan frame it reads), so that a near subgoal and a far one
+    # that look alike give different actions. Its gap vectors start at zero: a stage trained without it continues.
+    idm_gap_input: bool = False
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
@@ -295,6 +299,9 @@ class RoboDreamerConfig(PreTrainedConfig):
         if not 1 <= self.idm_goal_gap <= self.plan_frames or self.plan_lookahead < 0:
             raise ValueError(f"idm_goal_gap must be in [1, plan_frames = {self.plan_frames}] and plan_lookahead >= 0. "
                              f"Got {self.idm_goal_gap=}, {self.plan_lookahead=}.")
+        if self.idm_gap_input and self.idm_goal_gap < 2:
+            raise ValueError(f"idm_gap_input lets the IDM read gaps of 1..idm_goal_gap frames, so it needs "
+                             f"idm_goal_gap >= 2 (at 1 every gap is 1). Got {self.idm_goal_gap=}.")
         if self.plan_lookahead and not self.track_plan:
             raise ValueError(f"plan_lookahead sets which plan frame track_plan reads; it needs track_plan=true. "
                              f"Got {self.plan_lookahead=} with {self.track_plan=}.")

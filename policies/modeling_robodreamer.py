@@ -200,9 +200,13 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         reader = stages[-1] if stages and cfg.cascade_actions_from == "last" else self
         frame = prepare_frames(image, reader.config.image_size)
         last = self._tracked_plan.shape[2] - 1
-        target = self._tracked_plan[:, :, min(self._tracked_frames + cfg.plan_lookahead, last)]  # (B, C, H, W)
+        index = min(self._tracked_frames + cfg.plan_lookahead, last)
+        target = self._tracked_plan[:, :, index]  # (B, C, H, W)
+        # Plan frame `index` shows step (index + 1) * frame_stride of the plan; the robot is at step
+        # tracked_frames * frame_stride, so the target is this many frames ahead (read with idm_gap_input).
+        gap = torch.full((frame.shape[0],), index + 1 - self._tracked_frames, dtype=torch.long, device=frame.device)
         self._tracked_frames += 1
-        return reader.planner.inverse_dynamics(frame, target, state)
+        return reader.planner.inverse_dynamics(frame, target, state, gap)
 
     def generate_model_card(self, *args, **kwargs):
         """LeRobot's card template, with what RoboDreamer is and the paper link (see model_card.py)."""
@@ -436,5 +440,6 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         hidden_dim=config.idm_hidden_dim,
         pretrained_path=config.idm_pretrained_path,
         backbone=config.idm_backbone,
+        max_gap=config.idm_goal_gap if config.idm_gap_input else None,
     )
     return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride)

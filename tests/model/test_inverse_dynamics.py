@@ -75,9 +75,9 @@ def test_plan_noise_reaches_only_the_imagined_frames():
     seen = []
 
     class Recorder(InverseDynamicsModel):
-        def forward(self, frame_a, frame_b, state):
+        def forward(self, frame_a, frame_b, state, gap=None):
             seen.append((frame_a.clone(), frame_b.clone()))
-            return super().forward(frame_a, frame_b, state)
+            return super().forward(frame_a, frame_b, state, gap)
 
     planner = RoboDreamerPlanner(None, Recorder(state_dim=4, action_dim=4, actions_per_pair=2, backbone="small_cnn"), 2)
     frames = torch.zeros(3, 3, 3, 16, 16)  # (B, K+1, C, H, W): K = 2 pairs
@@ -89,3 +89,27 @@ def test_plan_noise_reaches_only_the_imagined_frames():
     assert torch.equal(first_frames, frames[:, 0])  # frame 0 untouched
     assert 0.2 < b1.std().item() < 0.4 and torch.equal(b0, torch.zeros_like(b0))
     assert not torch.isclose(clean, noisy)
+
+
+def test_gap_input_tells_apart_pairs_that_look_alike():
+    """Two identical frames, a target that depends only on the gap: learnable only by reading the gap."""
+    torch.manual_seed(0)
+    frames = torch.zeros(32, 3, 16, 16)
+    gap = torch.arange(32) % 4 + 1
+    target = (gap.float() / 4 - 0.5)[:, None, None].expand(32, 1, 2)
+
+    def fit(idm):
+        opt = torch.optim.Adam(idm.parameters(), lr=3e-3)
+        for _ in range(60):
+            opt.zero_grad()
+            loss = (idm(frames, frames, torch.zeros(32, 2), gap) - target).pow(2).mean()
+            loss.backward()
+            opt.step()
+        return loss.item()
+
+    blind = fit(InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, hidden_dim=32, backbone="small_cnn"))
+    reading = fit(InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, hidden_dim=32, backbone="small_cnn",
+                                       max_gap=4))
+    assert blind > 0.05 and reading < 0.2 * blind  # the blind model can only predict the mean (variance 0.078)
+    with pytest.raises(ValueError, match="max_gap"):
+        InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, max_gap=0)

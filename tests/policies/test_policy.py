@@ -178,9 +178,9 @@ def test_track_plan_follows_one_plan_with_the_real_current_frame(monkeypatch):
         plans.append(1)
         return original_chunk(batch, **kw)
 
-    def recording(frame_a, frame_b, state):
+    def recording(frame_a, frame_b, state, gap=None):
         reads.append((frame_a.clone(), frame_b.clone(), state.clone()))
-        return original_idm(frame_a, frame_b, state)
+        return original_idm(frame_a, frame_b, state, gap)
 
     monkeypatch.setattr(policy, "predict_action_chunk", counting)
     monkeypatch.setattr(policy.planner.inverse_dynamics, "forward", recording)
@@ -207,15 +207,17 @@ def test_track_plan_follows_one_plan_with_the_real_current_frame(monkeypatch):
 
 def test_plan_lookahead_reads_a_later_plan_frame_capped_at_the_last(monkeypatch):
     policy = make_policy(plan_frames=4, frame_stride=3, replan_every=12, track_plan=True, plan_lookahead=2)
-    targets = []
+    targets, gaps = [], []
     original = policy.planner.inverse_dynamics.forward
     monkeypatch.setattr(policy.planner.inverse_dynamics, "forward",
-                        lambda a, b, s: targets.append(b.clone()) or original(a, b, s))
+                        lambda a, b, s, g=None: targets.append(b.clone()) or gaps.append(g.tolist()) or original(a, b, s, g))
     for _ in range(12):
         policy.select_action(observation())
     plan = policy._tracked_plan
     for target, frame in zip(targets, (2, 3, 3, 3)):  # frames 0+2, 1+2, then the last one (3)
         torch.testing.assert_close(target, plan[:, :, frame])
+    # plan frame j shows step (j + 1) * 3 and the robot is at step 3 * read, so the gaps are 3, 3, 2, 1 frames
+    assert gaps == [[3, 3], [3, 3], [2, 2], [1, 1]]
     with pytest.raises(ValueError, match="plan_lookahead"):
         make_policy(plan_lookahead=1)  # without track_plan
 
@@ -227,21 +229,44 @@ def test_idm_goal_gap_pairs_each_frame_with_one_further_ahead_in_the_window():
     seen = []
     original = policy.planner.inverse_dynamics.forward
 
-    def recording(frame_a, frame_b, state):
-        seen.append((frame_a[:, 0, 0, 0], frame_b[:, 0, 0, 0]))
-        return original(frame_a, frame_b, state)
+    def recording(frame_a, frame_b, state, gap=None):
+        seen.append((frame_a[:, 0, 0, 0], frame_b[:, 0, 0, 0], gap))
+        return original(frame_a, frame_b, state, gap)
 
     policy.planner.inverse_dynamics.forward = recording
     loss = policy.planner.inverse_dynamics_loss(frames, torch.rand(64, k + 1, 4), torch.rand(64, k * 3, 4), None,
                                                 max_goal_gap=3)
     assert torch.isfinite(loss)
-    (start, end), = seen
+    (start, end, passed_gap), = seen
     gap = end - start
+    assert passed_gap.tolist() == gap.long().tolist()  # the IDM is told each pair's gap (read with idm_gap_input)
     assert start.tolist() == list(range(k)) * 64  # every frame of the window starts one pair, in order
     assert gap.min() >= 1 and bool(((start + gap) <= k).all())  # forwards, and inside the window
     assert gap.max() == 3 and set(gap[start == 3].tolist()) == {1.0}  # up to the cap; the last pair has one choice
     with pytest.raises(ValueError, match="idm_goal_gap"):
         make_policy(plan_frames=4, idm_goal_gap=5)
+
+
+def test_idm_gap_input_continues_a_checkpoint_trained_without_it(tmp_path):
+    """Gap vectors start at zero: the same weights give the same actions until training moves them."""
+    plain = make_policy(plan_frames=4, frame_stride=3, replan_every=12, track_plan=True, plan_lookahead=3,
+                        idm_goal_gap=4)
+    plain.save_pretrained(tmp_path)
+    config = RoboDreamerConfig.from_pretrained(tmp_path)
+    config.idm_gap_input = True  # what `lerobot-train --policy.path=... --policy.idm_gap_input=true` passes
+    with_gap = RoboDreamerPolicy.from_pretrained(tmp_path, config=config)
+    plain.eval()  # from_pretrained returns an eval-mode policy (batch norm on running statistics)
+    assert with_gap.planner.inverse_dynamics.gap_embedding.weight.shape == (5, plain.config.idm_hidden_dim)
+    frame_a, frame_b, state = torch.rand(3, 3, 16, 16) * 2 - 1, torch.rand(3, 3, 16, 16) * 2 - 1, torch.rand(3, 4)
+    gap = torch.tensor([1, 2, 4])
+    torch.testing.assert_close(with_gap.planner.inverse_dynamics(frame_a, frame_b, state, gap),
+                               plain.planner.inverse_dynamics(frame_a, frame_b, state, gap))
+    with torch.no_grad():
+        with_gap.planner.inverse_dynamics.gap_embedding.weight.normal_()
+    moved = with_gap.planner.inverse_dynamics(frame_a, frame_b, state, gap)
+    assert not torch.allclose(moved[0], moved[1]) or not torch.allclose(moved[1], moved[2])
+    with pytest.raises(ValueError, match="idm_gap_input.*idm_goal_gap >= 2"):
+        make_policy(idm_gap_input=True)
 
 
 def test_medoid_plan_keeps_the_sample_the_others_agree_with():
