@@ -263,7 +263,8 @@ def test_idm_gap_input_continues_a_checkpoint_trained_without_it(tmp_path):
                                plain.planner.inverse_dynamics(frame_a, frame_b, state, gap))
     with torch.no_grad():
         with_gap.planner.inverse_dynamics.gap_embedding.weight.normal_()
-    moved = with_gap.planner.inverse_dynamics(frame_a, frame_b, state, gap)
+    same = (frame_a[:1].expand(3, -1, -1, -1), frame_b[:1].expand(3, -1, -1, -1), state[:1].expand(3, -1))
+    moved = with_gap.planner.inverse_dynamics(*same, gap)  # one pair, three gaps: only the gap tells the rows apart
     assert not torch.allclose(moved[0], moved[1]) or not torch.allclose(moved[1], moved[2])
     with pytest.raises(ValueError, match="idm_gap_input.*idm_goal_gap >= 2"):
         make_policy(idm_gap_input=True)
