@@ -7,6 +7,10 @@ dataset. Frames are stacked on channels (6 input channels). The backbone comes f
 With ``max_gap`` (not in the paper) the model also reads how many plan frames ahead frame_b is: an IDM trained on
 pairs up to G frames apart (``idm_goal_gap``) otherwise cannot tell a near subgoal from a far one that looks alike,
 and the actions towards them differ (a push goes behind the block first).
+
+With ``keypoints`` (not in the paper) the head also reads K spatial-softmax keypoints (LeRobot's `SpatialSoftmax`,
+as in its diffusion policy) of the small CNN's stride-4 feature map: where things are in the two frames, which the
+backbone's global average pool blurs and a far subgoal needs (the approach behind a block to push it).
 """
 
 from __future__ import annotations
@@ -14,7 +18,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from lerobot_robodreamer.image_backbones import make_image_backbone
+from lerobot_robodreamer.image_backbones import SMALL_CNN_WIDTHS, make_image_backbone
+
+KEYPOINT_STAGE = 2  # the keypoints read the small CNN after this many of its stride-2 stages (stride 4)
 
 
 class InverseDynamicsModel(nn.Module):
@@ -25,11 +31,14 @@ class InverseDynamicsModel(nn.Module):
     ``max_gap`` = G: ``gap`` (how many frames frame_b is ahead of frame_a; default 1, clamped to [1, G]) adds a
     learned vector to the head's first layer. The vectors start at zero, so the model starts as the same model
     without gap input (a checkpoint trained without it loads, and continues unchanged). ``None``: gap is ignored.
+    ``keypoints`` = K > 0 (``small_cnn`` only, needs ``image_size``): the (B, K, 2) keypoints of the stride-4 feature
+    map, flattened, go through a zero-initialised linear layer into the head's first layer, so a checkpoint trained
+    without them also continues unchanged.
     """
 
     def __init__(self, state_dim: int, action_dim: int, actions_per_pair: int, hidden_dim: int = 256,
                  image_channels: int = 3, pretrained_path: str | None = None, backbone: str = "resnet18",
-                 max_gap: int | None = None):
+                 max_gap: int | None = None, keypoints: int = 0, image_size: int | None = None):
         super().__init__()
         self.action_dim = action_dim
         self.actions_per_pair = actions_per_pair
@@ -46,10 +55,31 @@ class InverseDynamicsModel(nn.Module):
                 raise ValueError(f"max_gap must be >= 1 frames (or None for no gap input), got {max_gap}.")
             self.gap_embedding = nn.Embedding(max_gap + 1, hidden_dim)  # row 0 unused: gaps are >= 1
             nn.init.zeros_(self.gap_embedding.weight)
+        self.keypoints = None
+        if keypoints:
+            if backbone != "small_cnn" or keypoints < 0 or not image_size or image_size % 2**KEYPOINT_STAGE:
+                raise ValueError(f"keypoints (K > 0) read the small_cnn backbone's stride-{2**KEYPOINT_STAGE} feature map, "
+                                 f"so they need backbone='small_cnn' and an image_size divisible by {2**KEYPOINT_STAGE}. "
+                                 f"Got keypoints={keypoints}, backbone={backbone!r}, image_size={image_size}.")
+            from lerobot.policies.diffusion.modeling_diffusion import SpatialSoftmax
+
+            side = image_size // 2**KEYPOINT_STAGE
+            self.keypoints = SpatialSoftmax((SMALL_CNN_WIDTHS[KEYPOINT_STAGE - 1], side, side), num_kp=keypoints)
+            self.keypoint_proj = nn.Linear(2 * keypoints, hidden_dim)
+            nn.init.zeros_(self.keypoint_proj.weight)  # starts as the model without keypoints
+            nn.init.zeros_(self.keypoint_proj.bias)
 
     def forward(self, frame_a: Tensor, frame_b: Tensor, state: Tensor, gap: Tensor | None = None) -> Tensor:
-        features = self.backbone(torch.cat([frame_a, frame_b], dim=1))  # (B, feature_dim)
+        pair = torch.cat([frame_a, frame_b], dim=1)
+        if self.keypoints is None:
+            features = self.backbone(pair)  # (B, feature_dim)
+        else:
+            stage = 2 * KEYPOINT_STAGE  # two conv layers per stage
+            feature_map = self.backbone[:stage](pair)  # (B, C, H/4, W/4)
+            features = self.backbone[stage:](feature_map)
         hidden = self.head[0](torch.cat([features, state], dim=-1))  # (B, hidden_dim), before the first ReLU
+        if self.keypoints is not None:
+            hidden = hidden + self.keypoint_proj(self.keypoints(feature_map).flatten(1))  # (B, 2K) -> (B, hidden_dim)
         if self.gap_embedding is not None:
             if gap is None:
                 gap = torch.ones(hidden.shape[0], dtype=torch.long, device=hidden.device)

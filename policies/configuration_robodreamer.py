@@ -216,6 +216,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     # the pair's gap, in the closed loop the gap to the plan frame it reads), so that a near subgoal and a far one
     # that look alike give different actions. Its gap vectors start at zero: a stage trained without it continues.
     idm_gap_input: bool = False
+    # Not in the paper: the IDM also reads this many spatial-softmax keypoints of its small CNN's stride-4 feature
+    # map (where the blocks and the gripper are, which its global average pool blurs). 0 = off. Zero-initialised,
+    # so a stage trained without them continues.
+    idm_keypoints: int = 0
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
@@ -237,6 +241,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # one (capped at the plan's last frame), a subgoal further ahead. 0 = the next frame. Train the IDM with
     # idm_goal_gap > plan_lookahead for it.
     plan_lookahead: int = 0
+    # Not in the paper, with track_plan: run this many of the inverse dynamics' frame_stride actions before it reads
+    # the real frame again (1 = every control step). None = frame_stride: one read per plan frame.
+    track_read_every: int | None = None
     save_predicted_video: bool = False  # lerobot-eval writes the imagined plans as pred_episode_N.mp4
 
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -302,9 +309,17 @@ class RoboDreamerConfig(PreTrainedConfig):
         if self.idm_gap_input and self.idm_goal_gap < 2:
             raise ValueError(f"idm_gap_input lets the IDM read gaps of 1..idm_goal_gap frames, so it needs "
                              f"idm_goal_gap >= 2 (at 1 every gap is 1). Got {self.idm_goal_gap=}.")
+        if self.idm_keypoints and (self.idm_backbone != "small_cnn" or self.idm_keypoints < 0):
+            raise ValueError(f"idm_keypoints (K > 0) reads the small_cnn backbone's feature map, so it needs "
+                             f"idm_backbone='small_cnn'. Got {self.idm_keypoints=}, {self.idm_backbone=}.")
         if self.plan_lookahead and not self.track_plan:
             raise ValueError(f"plan_lookahead sets which plan frame track_plan reads; it needs track_plan=true. "
                              f"Got {self.plan_lookahead=} with {self.track_plan=}.")
+        if self.track_read_every is not None and (not self.track_plan or not 1 <= self.track_read_every <= self.frame_stride
+                                                  or self.frame_stride % self.track_read_every):
+            raise ValueError(f"track_read_every sets how many actions track_plan runs between two reads of the inverse "
+                             f"dynamics: it needs track_plan=true and a divisor of frame_stride ({self.frame_stride}). "
+                             f"Got {self.track_read_every=} with {self.track_plan=}.")
         if self.plan_samples < 1 or (self.plan_samples > 1 and self.plan_noise == "episode"):
             raise ValueError(f"plan_samples must be >= 1, and 1 with plan_noise='episode' (whose one noise would give "
                              f"identical samples). Got {self.plan_samples=}, {self.plan_noise=!r}.")

@@ -78,7 +78,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         self._action_queue: deque[Tensor] = deque()
         self._episode_noise: Tensor | None = None
         self._tracked_plan: Tensor | None = None  # track_plan: the plan being followed, (B, C, T, H, W)
-        self._tracked_frames = 0  # how many of its frames the loop has read
+        self._tracked_steps = 0  # how many of its steps the loop has taken
 
     def update(self) -> None:
         """Called by lerobot-train after every optimizer step: keep the EMA weights used for sampling."""
@@ -154,7 +154,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 actions = stage.planner.actions_from_plan(frame, video, state, num_actions)
                 actions_video = video
         if cfg.track_plan:  # the first actions, like the later ones, from the real frame and the plan's next frame
-            self._tracked_plan, self._tracked_frames = actions_video, 0
+            self._tracked_plan, self._tracked_steps = actions_video, 0
             actions = self._follow_tracked_plan(batch)
         if cfg.save_predicted_video:
             self.last_predicted_latents = video  # (B, C, T, H, W); lerobot-eval concatenates on dim 2
@@ -188,25 +188,28 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             return False
         cfg = self.config
         return not cfg.track_plan or self._tracked_plan is None or \
-            self._tracked_frames * cfg.frame_stride >= cfg.replan_every
+            self._tracked_steps >= cfg.replan_every
 
     @torch.no_grad()
     def _follow_tracked_plan(self, batch: dict[str, Tensor]) -> Tensor:
-        """``track_plan``: (B, frame_stride, A) normalised actions from (the real current frame and state, the
-        followed plan's next frame), read by the inverse dynamics that made the plan's first actions."""
+        """``track_plan``: (B, track_read_every, A) normalised actions from (the real current frame and state, the
+        followed plan's next frame), read by the inverse dynamics that made the plan's first actions: the first
+        ``track_read_every`` (default: all frame_stride) of the actions it predicts towards that frame."""
         cfg = self.config
         image, state = self._current_observation(batch)
         stages = self.super_resolution_stages()
         reader = stages[-1] if stages and cfg.cascade_actions_from == "last" else self
         frame = prepare_frames(image, reader.config.image_size)
         last = self._tracked_plan.shape[2] - 1
-        index = min(self._tracked_frames + cfg.plan_lookahead, last)
+        passed = self._tracked_steps // cfg.frame_stride  # plan frames the robot has reached
+        index = min(passed + cfg.plan_lookahead, last)
         target = self._tracked_plan[:, :, index]  # (B, C, H, W)
         # Plan frame `index` shows step (index + 1) * frame_stride of the plan; the robot is at step
-        # tracked_frames * frame_stride, so the target is this many frames ahead (read with idm_gap_input).
-        gap = torch.full((frame.shape[0],), index + 1 - self._tracked_frames, dtype=torch.long, device=frame.device)
-        self._tracked_frames += 1
-        return reader.planner.inverse_dynamics(frame, target, state, gap)
+        # passed * frame_stride (or a little after it), so the target is this many frames ahead (read with idm_gap_input).
+        gap = torch.full((frame.shape[0],), index + 1 - passed, dtype=torch.long, device=frame.device)
+        read_every = cfg.track_read_every or cfg.frame_stride
+        self._tracked_steps += read_every
+        return reader.planner.inverse_dynamics(frame, target, state, gap)[:, :read_every]
 
     def generate_model_card(self, *args, **kwargs):
         """LeRobot's card template, with what RoboDreamer is and the paper link (see model_card.py)."""
@@ -441,5 +444,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         pretrained_path=config.idm_pretrained_path,
         backbone=config.idm_backbone,
         max_gap=config.idm_goal_gap if config.idm_gap_input else None,
+        keypoints=config.idm_keypoints,
+        image_size=config.image_size,
     )
     return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride)

@@ -113,3 +113,48 @@ def test_gap_input_tells_apart_pairs_that_look_alike():
     assert blind > 0.05 and reading < 0.2 * blind  # the blind model can only predict the mean (variance 0.078)
     with pytest.raises(ValueError, match="max_gap"):
         InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, max_gap=0)
+
+
+def test_keypoints_tell_where_a_block_is_which_the_average_pool_blurs():
+    """Frame b holds one 2x2 block; the target is its position. Held-out positions: learnt only with keypoints."""
+
+    def blocks(n: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        xy = torch.randint(0, 15, (n, 2), generator=generator)
+        frames = -torch.ones(n, 3, 16, 16)
+        for i, (x, y) in enumerate(xy.tolist()):
+            frames[i, :, y : y + 2, x : x + 2] = 1
+        return frames, (xy.float() / 14 * 2 - 1)[:, None, :]  # (n, 1, 2) in [-1, 1]
+
+    generator = torch.Generator().manual_seed(0)
+    (train, train_xy), (held_out, held_out_xy) = blocks(64, generator), blocks(64, generator)
+    empty, state = -torch.ones(64, 3, 16, 16), torch.zeros(64, 2)
+
+    def held_out_error(keypoints: int) -> float:
+        torch.manual_seed(0)
+        idm = InverseDynamicsModel(state_dim=2, action_dim=2, actions_per_pair=1, hidden_dim=32, backbone="small_cnn",
+                                   keypoints=keypoints, image_size=16)
+        opt = torch.optim.Adam(idm.parameters(), lr=3e-3)
+        for _ in range(60):
+            opt.zero_grad()
+            (idm(empty, train, state) - train_xy).pow(2).mean().backward()
+            opt.step()
+        with torch.no_grad():
+            return (idm(empty, held_out, state) - held_out_xy).pow(2).mean().item()
+
+    pooled, located = held_out_error(0), held_out_error(8)
+    assert pooled > 0.2 and located < 0.5 * pooled  # positions have variance ~0.36: the pooled model barely learns them
+
+
+def test_keypoints_start_at_zero_so_a_model_without_them_continues_unchanged():
+    torch.manual_seed(0)
+    plain = InverseDynamicsModel(state_dim=3, action_dim=2, actions_per_pair=2, hidden_dim=32, backbone="small_cnn")
+    with_keypoints = InverseDynamicsModel(state_dim=3, action_dim=2, actions_per_pair=2, hidden_dim=32,
+                                          backbone="small_cnn", keypoints=4, image_size=16)
+    missing = with_keypoints.load_state_dict(plain.state_dict(), strict=False).missing_keys
+    assert missing and all(k.startswith("keypoint") for k in missing)
+    frame_a, frame_b, state = torch.randn(5, 3, 16, 16), torch.randn(5, 3, 16, 16), torch.randn(5, 3)
+    torch.testing.assert_close(with_keypoints(frame_a, frame_b, state), plain(frame_a, frame_b, state))
+    for bad in ({"backbone": "resnet18", "image_size": 16}, {"backbone": "small_cnn", "image_size": None},
+                {"backbone": "small_cnn", "image_size": 18}):
+        with pytest.raises(ValueError, match="keypoints"):
+            InverseDynamicsModel(state_dim=3, action_dim=2, actions_per_pair=2, keypoints=4, **bad)

@@ -198,7 +198,7 @@ def test_track_plan_follows_one_plan_with_the_real_current_frame(monkeypatch):
         torch.testing.assert_close(state, observations[step][OBS_STATE])
     plan = policy._tracked_plan  # the second plan, of which frame 0 was read at step 9
     torch.testing.assert_close(reads[3][1], plan[:, :, 0])
-    assert policy._tracked_frames == 1 and plan.shape[2] == 4
+    assert policy._tracked_steps == 3 and plan.shape[2] == 4
     policy.reset()
     assert policy.plans_next_step() and policy._tracked_plan is None
     with pytest.raises(ValueError, match="multiple of frame_stride"):
@@ -220,6 +220,33 @@ def test_plan_lookahead_reads_a_later_plan_frame_capped_at_the_last(monkeypatch)
     assert gaps == [[3, 3], [3, 3], [2, 2], [1, 1]]
     with pytest.raises(ValueError, match="plan_lookahead"):
         make_policy(plan_lookahead=1)  # without track_plan
+
+
+def test_track_read_every_reads_the_real_frame_at_every_step_towards_the_same_plan_frame(monkeypatch):
+    policy = make_policy(plan_frames=4, frame_stride=3, replan_every=6, track_plan=True, track_read_every=1)
+    reads = []
+    original = policy.planner.inverse_dynamics.forward
+    monkeypatch.setattr(policy.planner.inverse_dynamics, "forward",
+                        lambda a, b, s, g=None: reads.append((a.clone(), b.clone(), s.clone())) or original(a, b, s, g))
+    observations = [observation() for _ in range(7)]
+    planned = []
+    for obs in observations:
+        planned.append(policy.plans_next_step())
+        action = policy.select_action(obs)
+        assert action.shape == (2, 4)
+        first_plan = first_plan if len(planned) > 1 else policy._tracked_plan
+    assert planned == [True, False, False, False, False, False, True]  # still one plan per replan_every steps
+    assert len(reads) == 7  # one read per step, each from that step's real frame and state
+    plan = policy._tracked_plan
+    for (frame_a, _, state), obs in zip(reads, observations):
+        torch.testing.assert_close(frame_a, prepare_frames(obs[CAMERA], 16))
+        torch.testing.assert_close(state, obs[OBS_STATE])
+    for step, frame in zip(range(6), (0, 0, 0, 1, 1, 1)):  # frame j until the robot reaches it, 3 steps each
+        torch.testing.assert_close(reads[step][1], first_plan[:, :, frame])
+    torch.testing.assert_close(reads[6][1], plan[:, :, 0])  # the second plan's first frame, read at step 6
+    for bad in ({"track_read_every": 2}, {"track_read_every": 0}, {"track_read_every": 1, "track_plan": False}):
+        with pytest.raises(ValueError, match="track_read_every"):
+            make_policy(**{"plan_frames": 4, "frame_stride": 3, "replan_every": 6, "track_plan": True, **bad})
 
 
 def test_idm_goal_gap_pairs_each_frame_with_one_further_ahead_in_the_window():
@@ -268,6 +295,22 @@ def test_idm_gap_input_continues_a_checkpoint_trained_without_it(tmp_path):
     assert not torch.allclose(moved[0], moved[1]) or not torch.allclose(moved[1], moved[2])
     with pytest.raises(ValueError, match="idm_gap_input.*idm_goal_gap >= 2"):
         make_policy(idm_gap_input=True)
+
+
+def test_idm_keypoints_continue_a_saved_checkpoint_through_the_config(tmp_path):
+    """`--policy.path=... --policy.idm_keypoints=K` on a checkpoint trained without them: same actions at first."""
+    plain = make_policy(plan_frames=4, frame_stride=3, idm_backbone="small_cnn")
+    plain.save_pretrained(tmp_path)
+    config = RoboDreamerConfig.from_pretrained(tmp_path)
+    config.idm_keypoints = 8
+    located = RoboDreamerPolicy.from_pretrained(tmp_path, config=config)
+    plain.eval()
+    assert located.planner.inverse_dynamics.keypoints is not None
+    frame_a, frame_b, state = torch.rand(3, 3, 16, 16) * 2 - 1, torch.rand(3, 3, 16, 16) * 2 - 1, torch.rand(3, 4)
+    torch.testing.assert_close(located.planner.inverse_dynamics(frame_a, frame_b, state),
+                               plain.planner.inverse_dynamics(frame_a, frame_b, state))
+    with pytest.raises(ValueError, match="idm_keypoints.*small_cnn"):
+        make_policy(idm_keypoints=8, idm_backbone="resnet18")
 
 
 def test_medoid_plan_keeps_the_sample_the_others_agree_with():
