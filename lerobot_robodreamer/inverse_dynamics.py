@@ -11,6 +11,10 @@ and the actions towards them differ (a push goes behind the block first).
 With ``keypoints`` (not in the paper) the head also reads K spatial-softmax keypoints (LeRobot's `SpatialSoftmax`,
 as in its diffusion policy) of the small CNN's stride-4 feature map: where things are in the two frames, which the
 backbone's global average pool blurs and a far subgoal needs (the approach behind a block to push it).
+
+With ``instruction_buckets`` (not in the paper) the head also reads the instruction as a bag of hashed words: a plan's
+last frame shows where a block ends, not how it got there, and read alone it makes the IDM carry a block it was told
+to push (a carried block fails "push").
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import torch
 from torch import Tensor, nn
 
 from lerobot_robodreamer.image_backbones import SMALL_CNN_WIDTHS, make_image_backbone
+from lerobot_robodreamer.text_encoding import hash_words
 
 KEYPOINT_STAGE = 2  # the keypoints read the small CNN after this many of its stride-2 stages (stride 4)
 
@@ -34,11 +39,15 @@ class InverseDynamicsModel(nn.Module):
     ``keypoints`` = K > 0 (``small_cnn`` only, needs ``image_size``): the (B, K, 2) keypoints of the stride-4 feature
     map, flattened, go through a zero-initialised linear layer into the head's first layer, so a checkpoint trained
     without them also continues unchanged.
+    ``instruction_buckets`` = V > 0: ``instructions`` (B strings) are required; the mean of their words' learned
+    vectors (hashed into V buckets, `text_encoding.hash_words`) is added to the head's first layer. The vectors
+    start at zero, so a checkpoint trained without them continues unchanged.
     """
 
     def __init__(self, state_dim: int, action_dim: int, actions_per_pair: int, hidden_dim: int = 256,
                  image_channels: int = 3, pretrained_path: str | None = None, backbone: str = "resnet18",
-                 max_gap: int | None = None, keypoints: int = 0, image_size: int | None = None):
+                 max_gap: int | None = None, keypoints: int = 0, image_size: int | None = None,
+                 instruction_buckets: int = 0):
         super().__init__()
         self.action_dim = action_dim
         self.actions_per_pair = actions_per_pair
@@ -68,8 +77,16 @@ class InverseDynamicsModel(nn.Module):
             self.keypoint_proj = nn.Linear(2 * keypoints, hidden_dim)
             nn.init.zeros_(self.keypoint_proj.weight)  # starts as the model without keypoints
             nn.init.zeros_(self.keypoint_proj.bias)
+        self.instruction_buckets = instruction_buckets
+        self.instruction_embedding = None
+        if instruction_buckets:
+            if instruction_buckets < 2:
+                raise ValueError(f"instruction_buckets must be >= 2 (bucket 0 is padding), got {instruction_buckets}.")
+            self.instruction_embedding = nn.EmbeddingBag(instruction_buckets, hidden_dim, mode="mean", padding_idx=0)
+            nn.init.zeros_(self.instruction_embedding.weight)  # starts as the model without the instruction
 
-    def forward(self, frame_a: Tensor, frame_b: Tensor, state: Tensor, gap: Tensor | None = None) -> Tensor:
+    def forward(self, frame_a: Tensor, frame_b: Tensor, state: Tensor, gap: Tensor | None = None,
+                instructions: list[str] | None = None) -> Tensor:
         pair = torch.cat([frame_a, frame_b], dim=1)
         if self.keypoints is None:
             features = self.backbone(pair)  # (B, feature_dim)
@@ -80,9 +97,23 @@ class InverseDynamicsModel(nn.Module):
         hidden = self.head[0](torch.cat([features, state], dim=-1))  # (B, hidden_dim), before the first ReLU
         if self.keypoints is not None:
             hidden = hidden + self.keypoint_proj(self.keypoints(feature_map).flatten(1))  # (B, 2K) -> (B, hidden_dim)
+        if self.instruction_embedding is not None:
+            hidden = hidden + self.instruction_embedding(self._word_ids(instructions, hidden.shape[0], hidden.device))
         if self.gap_embedding is not None:
             if gap is None:
                 gap = torch.ones(hidden.shape[0], dtype=torch.long, device=hidden.device)
             hidden = hidden + self.gap_embedding(gap.long().clamp(1, self.max_gap))
         out = self.head[1:](hidden)
         return out.view(-1, self.actions_per_pair, self.action_dim)
+
+    def _word_ids(self, instructions: list[str] | None, batch_size: int, device: torch.device) -> Tensor:
+        """B instructions -> (B, L) hashed word ids, 0-padded (EmbeddingBag's padding_idx)."""
+        if instructions is None or len(instructions) != batch_size:
+            got = None if instructions is None else f"{len(instructions)} strings"
+            raise ValueError(f"This inverse dynamics reads the instruction (instruction_buckets="
+                             f"{self.instruction_buckets}): pass instructions, one per row ({batch_size}). Got {got}.")
+        ids = [hash_words(text, self.instruction_buckets, max_tokens=32) for text in instructions]
+        out = torch.zeros(batch_size, max(len(i) for i in ids), dtype=torch.long)
+        for row, words in enumerate(ids):
+            out[row, : len(words)] = torch.tensor(words)
+        return out.to(device)

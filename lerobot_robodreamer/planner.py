@@ -62,7 +62,7 @@ class RoboDreamerPlanner(nn.Module):
         self.frame_stride = frame_stride
 
     def inverse_dynamics_loss(self, frames: Tensor, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
-                              plan_noise: float = 0.0, max_goal_gap: int = 1) -> Tensor:
+                              plan_noise: float = 0.0, max_goal_gap: int = 1, instructions: list[str] | None = None) -> Tensor:
         """frames (B, K+1, C, H, W) in [-1, 1], states (B, K+1, S), actions (B, K*stride, A) -> masked MSE.
 
         `plan_noise`: Gaussian noise of that std on the future frames 1..K (what a world model imagines at
@@ -71,7 +71,7 @@ class RoboDreamerPlanner(nn.Module):
         g uniform in [1, min(max_goal_gap, K - k)], and the target stays the `stride` actions after frame k. The
         IDM then also learns to head for a frame further ahead: a subgoal-reaching policy that tolerates a plan
         whose pace differs from the robot's (SuSIE-style). Each pair's g goes to the IDM, which reads it when it was
-        built with ``max_gap`` (``idm_gap_input``)."""
+        built with ``max_gap`` (``idm_gap_input``). `instructions` (B strings): each row's, for an IDM that reads it."""
         if plan_noise > 0:
             future = (frames[:, 1:] + plan_noise * torch.randn_like(frames[:, 1:])).clamp(-1, 1)
             frames = torch.cat([frames[:, :1], future], dim=1)
@@ -87,8 +87,9 @@ class RoboDreamerPlanner(nn.Module):
         else:
             gap = torch.ones(b, pairs, dtype=torch.long, device=frames.device)
             frame_b = frames[:, 1:].reshape(b * pairs, *frames.shape[2:])
+        per_pair = None if instructions is None else [text for text in instructions for _ in range(pairs)]  # row-major
         pred = self.inverse_dynamics(frame_a, frame_b, states[:, :-1].reshape(b * pairs, -1),
-                                     gap.reshape(b * pairs))  # (B*K, stride, A)
+                                     gap.reshape(b * pairs), per_pair)  # (B*K, stride, A)
         target = actions.reshape(b * pairs, self.frame_stride, -1)
         is_pad = None if action_is_pad is None else action_is_pad.reshape(b * pairs, self.frame_stride)
         return masked_action_mse(pred, target, is_pad)
@@ -108,19 +109,21 @@ class RoboDreamerPlanner(nn.Module):
         with torch.no_grad():
             video = self.world_model.sample(frame, instructions, components, **sample_kwargs)  # (B, C, T, H, W)
         self.world_model.train(was_training)
-        pred = self.inverse_dynamics(frame, video[:, :, 0], state)  # (B, stride, A)
+        pred = self.inverse_dynamics(frame, video[:, :, 0], state, instructions=instructions)  # (B, stride, A)
         stride = self.frame_stride
         is_pad = None if action_is_pad is None else action_is_pad[:, :stride]
         return masked_action_mse(pred, actions[:, :stride], is_pad)
 
     @torch.no_grad()
-    def actions_from_plan(self, frame: Tensor, video: Tensor, state: Tensor, num_actions: int) -> Tensor:
+    def actions_from_plan(self, frame: Tensor, video: Tensor, state: Tensor, num_actions: int,
+                          instructions: list[str] | None = None) -> Tensor:
         """frame (B, C, H, W), plan video (B, C, T, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A)."""
         pairs = math.ceil(num_actions / self.frame_stride)
         if pairs == 0:  # a caller that reads the plan itself (track_plan)
             return video.new_zeros(video.shape[0], 0, self.inverse_dynamics.action_dim)
         frames = torch.cat([frame[:, :, None], video], dim=2)  # (B, C, T+1, H, W)
-        actions = [self.inverse_dynamics(frames[:, :, k], frames[:, :, k + 1], state) for k in range(pairs)]
+        actions = [self.inverse_dynamics(frames[:, :, k], frames[:, :, k + 1], state, instructions=instructions)
+                   for k in range(pairs)]
         return torch.cat(actions, dim=1)[:, :num_actions]
 
     @torch.no_grad()
@@ -152,4 +155,4 @@ class RoboDreamerPlanner(nn.Module):
             video = self.world_model.sample(frame, instructions, components, num_frames, num_inference_steps,
                                             guidance_scale, generator=generator, noise=noise, use_ema=use_ema,
                                             batched=batched, **condition_kwargs)
-        return self.actions_from_plan(frame, video, state, num_actions), video
+        return self.actions_from_plan(frame, video, state, num_actions, instructions), video

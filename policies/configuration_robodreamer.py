@@ -220,6 +220,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     # map (where the blocks and the gripper are, which its global average pool blurs). 0 = off. Zero-initialised,
     # so a stage trained without them continues.
     idm_keypoints: int = 0
+    # Not in the paper: the IDM also reads the instruction (a bag of hashed words, its own embedding), so that a push
+    # and a carry to the same place, whose plans end alike, give different actions. Zero-initialised, so a stage
+    # trained without it continues.
+    idm_instruction: bool = False
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`

@@ -50,6 +50,7 @@ from .model_card import robodreamer_model_card
 from .processor_robodreamer import COMPONENTS_KEY, GOAL_IMAGE_KEY, GOAL_SKETCH_KEY, find_goal_image, parse_cached
 
 PREDICTED_VIDEO_MIN_SIZE = 128  # imagined plans are upscaled (nearest) to at least this for viewing
+IDM_INSTRUCTION_BUCKETS = 1024  # idm_instruction: hashed word buckets (the benchmark has 20 words, RT-1 a few hundred)
 
 
 class RoboDreamerPolicy(PreTrainedPolicy):
@@ -109,8 +110,10 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if "inverse_dynamics" in cfg.train_parts:
             states = self._require(batch, OBS_STATE)[:, :k1]
             actions = self._require(batch, ACTION)
+            instructions = self._tasks_and_components(batch, images.shape[0])[0] if cfg.idm_instruction else None
             idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"),
-                                                          plan_noise=cfg.idm_plan_noise, max_goal_gap=cfg.idm_goal_gap)
+                                                          plan_noise=cfg.idm_plan_noise, max_goal_gap=cfg.idm_goal_gap,
+                                                          instructions=instructions)
             info["idm_loss"] = idm_loss.item()
             if cfg.idm_imagined_plan_weight > 0:  # the IDM on this world model's own plans (not in the paper)
                 tasks, components = self._tasks_and_components(batch, images.shape[0])
@@ -151,7 +154,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             video = refine_plan(stage.planner.world_model, video, frame, tasks, components, scfg.num_inference_steps,
                                 scfg.guidance_scale, **sampling, **stage._plan_conditions(batch))
             if cfg.cascade_actions_from == "last":
-                actions = stage.planner.actions_from_plan(frame, video, state, num_actions)
+                actions = stage.planner.actions_from_plan(frame, video, state, num_actions, tasks)
                 actions_video = video
         if cfg.track_plan:  # the first actions, like the later ones, from the real frame and the plan's next frame
             self._tracked_plan, self._tracked_steps = actions_video, 0
@@ -209,7 +212,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         gap = torch.full((frame.shape[0],), index + 1 - passed, dtype=torch.long, device=frame.device)
         read_every = cfg.track_read_every or cfg.frame_stride
         self._tracked_steps += read_every
-        return reader.planner.inverse_dynamics(frame, target, state, gap)[:, :read_every]
+        tasks = self._tasks_and_components(batch, frame.shape[0])[0] if cfg.idm_instruction else None
+        return reader.planner.inverse_dynamics(frame, target, state, gap, tasks)[:, :read_every]
 
     def generate_model_card(self, *args, **kwargs):
         """LeRobot's card template, with what RoboDreamer is and the paper link (see model_card.py)."""
@@ -446,5 +450,6 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         max_gap=config.idm_goal_gap if config.idm_gap_input else None,
         keypoints=config.idm_keypoints,
         image_size=config.image_size,
+        instruction_buckets=IDM_INSTRUCTION_BUCKETS if config.idm_instruction else 0,
     )
     return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride)

@@ -75,7 +75,7 @@ def test_plan_noise_reaches_only_the_imagined_frames():
     seen = []
 
     class Recorder(InverseDynamicsModel):
-        def forward(self, frame_a, frame_b, state, gap=None):
+        def forward(self, frame_a, frame_b, state, gap=None, instructions=None):
             seen.append((frame_a.clone(), frame_b.clone()))
             return super().forward(frame_a, frame_b, state, gap)
 
@@ -158,3 +158,20 @@ def test_keypoints_start_at_zero_so_a_model_without_them_continues_unchanged():
                 {"backbone": "small_cnn", "image_size": 18}):
         with pytest.raises(ValueError, match="keypoints"):
             InverseDynamicsModel(state_dim=3, action_dim=2, actions_per_pair=2, keypoints=4, **bad)
+
+
+def test_instruction_vectors_start_at_zero_and_then_tell_a_push_from_a_carry():
+    torch.manual_seed(0)
+    plain = InverseDynamicsModel(state_dim=3, action_dim=2, actions_per_pair=2, hidden_dim=32, backbone="small_cnn")
+    reading = InverseDynamicsModel(state_dim=3, action_dim=2, actions_per_pair=2, hidden_dim=32, backbone="small_cnn",
+                                   instruction_buckets=64)
+    assert reading.load_state_dict(plain.state_dict(), strict=False).missing_keys == ["instruction_embedding.weight"]
+    frames, state = torch.randn(1, 3, 16, 16).expand(2, -1, -1, -1), torch.randn(1, 3).expand(2, -1)
+    texts = ["push red block near blue block", "move red block near blue block"]
+    torch.testing.assert_close(reading(frames, frames, state, instructions=texts), plain(frames, frames, state))
+    with torch.no_grad():
+        reading.instruction_embedding.weight.normal_()  # as training moves them
+    push, carry = reading(frames, frames, state, instructions=texts)  # the same frames, one word apart
+    assert not torch.allclose(push, carry)
+    with pytest.raises(ValueError, match="instruction"):
+        reading(frames, frames, state, instructions=texts[:1])

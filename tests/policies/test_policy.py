@@ -178,9 +178,9 @@ def test_track_plan_follows_one_plan_with_the_real_current_frame(monkeypatch):
         plans.append(1)
         return original_chunk(batch, **kw)
 
-    def recording(frame_a, frame_b, state, gap=None):
+    def recording(frame_a, frame_b, state, gap=None, instructions=None):
         reads.append((frame_a.clone(), frame_b.clone(), state.clone()))
-        return original_idm(frame_a, frame_b, state, gap)
+        return original_idm(frame_a, frame_b, state, gap, instructions)
 
     monkeypatch.setattr(policy, "predict_action_chunk", counting)
     monkeypatch.setattr(policy.planner.inverse_dynamics, "forward", recording)
@@ -210,7 +210,7 @@ def test_plan_lookahead_reads_a_later_plan_frame_capped_at_the_last(monkeypatch)
     targets, gaps = [], []
     original = policy.planner.inverse_dynamics.forward
     monkeypatch.setattr(policy.planner.inverse_dynamics, "forward",
-                        lambda a, b, s, g=None: targets.append(b.clone()) or gaps.append(g.tolist()) or original(a, b, s, g))
+                        lambda a, b, s, g=None, i=None: targets.append(b.clone()) or gaps.append(g.tolist()) or original(a, b, s, g, i))
     for _ in range(12):
         policy.select_action(observation())
     plan = policy._tracked_plan
@@ -227,7 +227,7 @@ def test_track_read_every_reads_the_real_frame_at_every_step_towards_the_same_pl
     reads = []
     original = policy.planner.inverse_dynamics.forward
     monkeypatch.setattr(policy.planner.inverse_dynamics, "forward",
-                        lambda a, b, s, g=None: reads.append((a.clone(), b.clone(), s.clone())) or original(a, b, s, g))
+                        lambda a, b, s, g=None, i=None: reads.append((a.clone(), b.clone(), s.clone())) or original(a, b, s, g, i))
     observations = [observation() for _ in range(7)]
     planned = []
     for obs in observations:
@@ -256,9 +256,9 @@ def test_idm_goal_gap_pairs_each_frame_with_one_further_ahead_in_the_window():
     seen = []
     original = policy.planner.inverse_dynamics.forward
 
-    def recording(frame_a, frame_b, state, gap=None):
+    def recording(frame_a, frame_b, state, gap=None, instructions=None):
         seen.append((frame_a[:, 0, 0, 0], frame_b[:, 0, 0, 0], gap))
-        return original(frame_a, frame_b, state, gap)
+        return original(frame_a, frame_b, state, gap, instructions)
 
     policy.planner.inverse_dynamics.forward = recording
     loss = policy.planner.inverse_dynamics_loss(frames, torch.rand(64, k + 1, 4), torch.rand(64, k * 3, 4), None,
@@ -311,6 +311,33 @@ def test_idm_keypoints_continue_a_saved_checkpoint_through_the_config(tmp_path):
                                plain.planner.inverse_dynamics(frame_a, frame_b, state))
     with pytest.raises(ValueError, match="idm_keypoints.*small_cnn"):
         make_policy(idm_keypoints=8, idm_backbone="resnet18")
+
+
+def test_idm_instruction_reads_each_rows_instruction_in_training_and_in_the_tracked_loop(monkeypatch):
+    policy = make_policy(plan_frames=4, frame_stride=3, replan_every=6, track_plan=True, idm_backbone="small_cnn",
+                         idm_instruction=True)
+    idm = policy.planner.inverse_dynamics
+    read, original = [], idm.forward
+    monkeypatch.setattr(idm, "forward", lambda a, b, s, g=None, i=None: read.append(i) or original(a, b, s, g, i))
+    k = 4
+    frames = torch.rand(2, k + 1, 3, 16, 16) * 2 - 1
+    loss = policy.planner.inverse_dynamics_loss(frames, torch.rand(2, k + 1, 4), torch.rand(2, k * 3, 4), None,
+                                                instructions=["push red block near blue block", "pick red block"])
+    assert torch.isfinite(loss)
+    assert read[-1] == ["push red block near blue block"] * k + ["pick red block"] * k  # each pair, its row's
+    batch = training_batch(policy)
+    policy.forward(batch)  # lerobot-train's path passes the batch's instructions
+    assert read[-1] == [t for t in batch["task"] for _ in range(k)]
+    obs = observation()
+    policy.select_action(obs)
+    assert read[-1] == list(obs["task"])  # the tracked loop reads the instruction of each environment
+    with torch.no_grad():  # once trained, a push and a carry of the same frames differ
+        idm.instruction_embedding.weight.normal_()
+    a, b, s = torch.rand(1, 3, 16, 16).expand(2, -1, -1, -1), torch.rand(1, 3, 16, 16).expand(2, -1, -1, -1), torch.rand(1, 4).expand(2, -1)
+    out = original(a, b, s, None, ["push red block near blue block", "move red block near blue block"])
+    assert not torch.allclose(out[0], out[1])
+    with pytest.raises(ValueError, match="reads the instruction"):
+        original(a, b, s)
 
 
 def test_medoid_plan_keeps_the_sample_the_others_agree_with():
