@@ -7,7 +7,9 @@ The two parts never share parameters (`RoboDreamerConfig.train_parts`), so a wor
 an inverse dynamics trained in another combine exactly: every ``planner.inverse_dynamics.*`` tensor of ``--from``
 replaces the one of ``--into``, in place. Refused unless both checkpoints build the same inverse dynamics (its
 config fields and tensor shapes) and normalise state and actions with the same statistics (the same dataset).
-``--into``'s training log, if any, gets a line saying what was swapped in.
+The IDM's optional inputs (``INPUT_FIELDS``: gap, keypoints, instruction) go with it: their fields are copied into
+``--into``'s config.json, and so are the tensors they add. ``--into``'s training log, if any, gets a line saying what
+was swapped in.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from safetensors.torch import load_file, save_file
 
 PREFIX = "planner.inverse_dynamics."
 IDM_FIELDS = ("frame_stride", "idm_backbone", "idm_hidden_dim", "input_features", "output_features")
+INPUT_FIELDS = {"idm_gap_input": False, "idm_keypoints": 0, "idm_instruction": False}  # with their defaults
 STATS = ("policy_preprocessor_step_6_normalizer_processor.safetensors",
          "policy_postprocessor_step_0_unnormalizer_processor.safetensors")
 
@@ -37,13 +40,20 @@ def swap(into: Path, source: Path) -> int:
             raise SystemExit(f"{name} differs: the checkpoints were trained on datasets with other statistics.")
     target, donor = load_file(into / "model.safetensors"), load_file(source / "model.safetensors")
     keys = sorted(k for k in donor if k.startswith(PREFIX))
-    if not keys or sorted(k for k in target if k.startswith(PREFIX)) != keys:
+    inputs = {f: cfg_b.get(f, default) for f, default in INPUT_FIELDS.items()}
+    new_inputs = inputs != {f: cfg_a.get(f, default) for f, default in INPUT_FIELDS.items()}
+    if new_inputs:  # the donor reads other inputs: its extra tensors come along, the target's own go
+        for k in [k for k in target if k.startswith(PREFIX) and k not in donor]:
+            del target[k]
+    if not keys or (not new_inputs and sorted(k for k in target if k.startswith(PREFIX)) != keys):
         raise SystemExit(f"{into} and {source} hold different inverse-dynamics tensors.")
-    bad = [k for k in keys if target[k].shape != donor[k].shape]
+    bad = [k for k in keys if k in target and target[k].shape != donor[k].shape]
     if bad:
         raise SystemExit(f"inverse-dynamics tensors of other shapes: {bad[:4]}")
     target.update({k: donor[k] for k in keys})
     save_file(target, str(into / "model.safetensors"), metadata={"format": "pt"})
+    if new_inputs:
+        (into / "config.json").write_text(json.dumps({**cfg_a, **inputs}, indent=4) + "\n")
     log = into / "training_log.txt"
     if log.is_file():
         with log.open("a") as f:

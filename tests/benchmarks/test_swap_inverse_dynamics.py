@@ -39,3 +39,25 @@ def test_swap_copies_the_inverse_dynamics_only_and_refuses_another_layout(tmp_pa
     (source / "config.json").write_text(json.dumps({**cfg, "frame_stride": 8}))
     with pytest.raises(SystemExit, match="frame_stride"):
         swap(into, source)
+
+
+def test_swap_brings_an_idm_input_with_its_field_and_tensors(tmp_path):
+    """A donor that reads the instruction: the checkpoint gets its embedding and idm_instruction=true, and loads."""
+    swap = load_script().swap
+    into, source = tmp_path / "into", tmp_path / "source"
+    shutil.copytree(SHIPPED, into)
+    shutil.copytree(SHIPPED, source)
+    donor = load_file(source / "model.safetensors")
+    donor["planner.inverse_dynamics.instruction_embedding.weight"] = torch.randn(1024, 256)
+    save_file(donor, str(source / "model.safetensors"))
+    cfg = json.loads((source / "config.json").read_text())
+    (source / "config.json").write_text(json.dumps({**cfg, "idm_instruction": True}))
+    swap(into, source)
+    assert json.loads((into / "config.json").read_text())["idm_instruction"] is True
+    after = load_file(into / "model.safetensors")
+    torch.testing.assert_close(after["planner.inverse_dynamics.instruction_embedding.weight"],
+                               donor["planner.inverse_dynamics.instruction_embedding.weight"])
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    policy = RoboDreamerPolicy.from_pretrained(into)
+    assert policy.planner.inverse_dynamics.instruction_embedding is not None
