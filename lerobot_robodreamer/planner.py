@@ -95,7 +95,8 @@ class RoboDreamerPlanner(nn.Module):
         return masked_action_mse(pred, target, is_pad)
 
     def imagined_inverse_dynamics_loss(self, frame: Tensor, state: Tensor, actions: Tensor, action_is_pad: Tensor | None,
-                                       instructions: list[str], components: list[list[str]], **sample_kwargs) -> Tensor:
+                                       instructions: list[str], components: list[list[str]], plan_frame: int = 0,
+                                       **sample_kwargs) -> Tensor:
         """The inverse dynamics on the world model's own plan (not in the paper): masked MSE of the first pair.
 
         frame (B, C, H, W) in [-1, 1]: the real current frame; state (B, S); actions (B, >= stride, A): the
@@ -103,13 +104,16 @@ class RoboDreamerPlanner(nn.Module):
         mode; `sample_kwargs` are `VideoWorldModel.sample`'s), and the IDM learns the dataset's actions from
         (frame, the plan's first frame): what it reads in the closed loop at ``replan_every <= frame_stride``.
         So it learns what the world model's imperfect drawings mean instead of extrapolating from exact frames.
+        `plan_frame` j pairs the frame with plan frame j instead (the last one is what ``track_plan`` reads at the
+        largest ``plan_lookahead``), a goal j + 1 frames ahead, as in the goal-gap pairs.
         """
         was_training = self.world_model.training
         self.world_model.eval()
         with torch.no_grad():
             video = self.world_model.sample(frame, instructions, components, **sample_kwargs)  # (B, C, T, H, W)
         self.world_model.train(was_training)
-        pred = self.inverse_dynamics(frame, video[:, :, 0], state, instructions=instructions)  # (B, stride, A)
+        gap = torch.full((frame.shape[0],), plan_frame + 1, dtype=torch.long, device=frame.device)
+        pred = self.inverse_dynamics(frame, video[:, :, plan_frame], state, gap, instructions)  # (B, stride, A)
         stride = self.frame_stride
         is_pad = None if action_is_pad is None else action_is_pad[:, :stride]
         return masked_action_mse(pred, actions[:, :stride], is_pad)

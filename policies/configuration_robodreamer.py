@@ -208,6 +208,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # in an IDM stage (`train_parts=[inverse_dynamics]`) after the world model is trained. 0 = off (the paper).
     # Measured (docs/results.md, session 18): better actions in the expert's states, lower closed-loop progress.
     idm_imagined_plan_weight: float = 0.0
+    # Not in the paper, with idm_imagined_plan_weight: which frame of the imagined plan that loss pairs with the current
+    # frame. 0 = the first (read at replan_every <= frame_stride); plan_frames - 1 = the last (track_plan's goal).
+    idm_imagined_plan_frame: int = 0
     # Training only, not in the paper: the IDM reads (frame k, frame k + g) for g uniform in [1, idm_goal_gap]
     # (within the plan window) and learns the actions after frame k, so that it also heads for a plan frame further
     # ahead (`plan_lookahead`). 1 = consecutive frames only (the paper).
@@ -310,6 +313,9 @@ class RoboDreamerConfig(PreTrainedConfig):
         if not 1 <= self.idm_goal_gap <= self.plan_frames or self.plan_lookahead < 0:
             raise ValueError(f"idm_goal_gap must be in [1, plan_frames = {self.plan_frames}] and plan_lookahead >= 0. "
                              f"Got {self.idm_goal_gap=}, {self.plan_lookahead=}.")
+        if not 0 <= self.idm_imagined_plan_frame < self.plan_frames:
+            raise ValueError(f"idm_imagined_plan_frame indexes the imagined plan's frames: it must be in [0, plan_frames = "
+                             f"{self.plan_frames}). Got {self.idm_imagined_plan_frame=}.")
         if self.idm_gap_input and self.idm_goal_gap < 2:
             raise ValueError(f"idm_gap_input lets the IDM read gaps of 1..idm_goal_gap frames, so it needs "
                              f"idm_goal_gap >= 2 (at 1 every gap is 1). Got {self.idm_goal_gap=}.")

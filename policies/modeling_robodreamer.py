@@ -119,7 +119,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 tasks, components = self._tasks_and_components(batch, images.shape[0])
                 imagined = self.planner.imagined_inverse_dynamics_loss(
                     frames[:, 0], states[:, 0], actions, batch.get(f"{ACTION}_is_pad"), tasks, components,
-                    num_frames=cfg.plan_frames, num_inference_steps=cfg.num_inference_steps,
+                    plan_frame=cfg.idm_imagined_plan_frame, num_frames=cfg.plan_frames, num_inference_steps=cfg.num_inference_steps,
                     guidance_scale=cfg.guidance_scale, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance,
                     **self._plan_conditions(batch))
                 info["idm_imagined_loss"] = imagined.item()

@@ -114,6 +114,16 @@ def test_the_imagined_plan_loss_trains_the_idm_on_the_world_models_own_first_fra
     assert padded == pytest.approx((pred - batch[ACTION][:, :stride]).pow(2).mean(-1)[:, :1].mean().item(), rel=1e-5)
     with pytest.raises(ValueError, match="idm_imagined_plan_weight"):
         make_policy(idm_imagined_plan_weight=-1.0)
+    # idm_imagined_plan_frame: the plan's last frame instead, which track_plan reads at the largest lookahead
+    policy.config.idm_imagined_plan_frame = policy.config.plan_frames - 1
+    batch[f"{ACTION}_is_pad"][:] = False
+    drawn[:, :, -1] = torch.rand_like(drawn[:, :, -1]) * 2 - 1
+    with torch.no_grad():
+        pred = planner.inverse_dynamics(frames, drawn[:, :, -1], batch[OBS_STATE][:, 0])
+        assert policy(batch)[1]["idm_imagined_loss"] == pytest.approx(
+            (pred - batch[ACTION][:, :stride]).pow(2).mean().item(), rel=1e-5)
+    with pytest.raises(ValueError, match="idm_imagined_plan_frame"):
+        make_policy(idm_imagined_plan_frame=2)  # plan_frames is 2
 
 
 def test_train_parts_world_model_only_skips_the_idm_and_bad_parts_are_named():
