@@ -20,11 +20,17 @@ def load_script():
     return module
 
 
-def test_swap_copies_the_inverse_dynamics_only_and_refuses_another_layout(tmp_path):
-    swap = load_script().swap
+def two_copies(tmp_path: Path) -> tuple[Path, Path]:
+    """Two copies of the shipped checkpoint: (into, source)."""
     into, source = tmp_path / "into", tmp_path / "source"
     shutil.copytree(SHIPPED, into)
     shutil.copytree(SHIPPED, source)
+    return into, source
+
+
+def test_swap_copies_the_inverse_dynamics_only_and_refuses_another_layout(tmp_path):
+    swap = load_script().swap
+    into, source = two_copies(tmp_path)
     donor = load_file(source / "model.safetensors")
     changed = {k: (v + 1 if k.startswith("planner.") else v) for k, v in donor.items()}  # every tensor differs
     save_file(changed, str(source / "model.safetensors"))
@@ -44,9 +50,7 @@ def test_swap_copies_the_inverse_dynamics_only_and_refuses_another_layout(tmp_pa
 def test_swap_brings_an_idm_input_with_its_field_and_tensors(tmp_path):
     """A donor that reads the instruction: the checkpoint gets its embedding and idm_instruction=true, and loads."""
     swap = load_script().swap
-    into, source = tmp_path / "into", tmp_path / "source"
-    shutil.copytree(SHIPPED, into)
-    shutil.copytree(SHIPPED, source)
+    into, source = two_copies(tmp_path)
     donor = load_file(source / "model.safetensors")
     donor["planner.inverse_dynamics.instruction_embedding.weight"] = torch.randn(1024, 256)
     save_file(donor, str(source / "model.safetensors"))
