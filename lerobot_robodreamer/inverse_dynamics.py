@@ -23,7 +23,7 @@ import torch
 from torch import Tensor, nn
 
 from lerobot_robodreamer.image_backbones import SMALL_CNN_WIDTHS, make_image_backbone
-from lerobot_robodreamer.text_encoding import hash_words
+from lerobot_robodreamer.text_encoding import hash_words, padded_ids
 
 KEYPOINT_STAGE = 2  # the keypoints read the small CNN after this many of its stride-2 stages (stride 4)
 
@@ -112,8 +112,5 @@ class InverseDynamicsModel(nn.Module):
             got = None if instructions is None else f"{len(instructions)} strings"
             raise ValueError(f"This inverse dynamics reads the instruction (instruction_buckets="
                              f"{self.instruction_buckets}): pass instructions, one per row ({batch_size}). Got {got}.")
-        ids = [hash_words(text, self.instruction_buckets, max_tokens=32) for text in instructions]
-        out = torch.zeros(batch_size, max(len(i) for i in ids), dtype=torch.long)
-        for row, words in enumerate(ids):
-            out[row, : len(words)] = torch.tensor(words)
-        return out.to(device)
+        # inverse_dynamics_loss repeats each row's instruction once per frame pair: padded_ids hashes it once
+        return padded_ids(instructions, lambda text: hash_words(text, self.instruction_buckets, max_tokens=32), device)

@@ -42,6 +42,15 @@ def hash_ngrams(text: str, vocab_size: int, max_tokens: int, n: int) -> list[int
             for i in range(len(words))] or [0]
 
 
+def padded_ids(texts: list[str], hash_fn, device: torch.device | str = "cpu") -> Tensor:
+    """B texts -> (B, L) ids from ``hash_fn(text) -> list[int]``, 0-padded; each distinct text is hashed once."""
+    distinct = {text: hash_fn(text) for text in dict.fromkeys(texts)}
+    token_ids = torch.zeros(len(texts), max(len(i) for i in distinct.values()), dtype=torch.long)
+    for row, text in enumerate(texts):
+        token_ids[row, : len(distinct[text])] = torch.tensor(distinct[text])
+    return token_ids.to(device)
+
+
 class HashedWordTextEncoder(nn.Module):
     """Hashed word (+ n-gram) embeddings + positions + one Transformer layer. Trains with the rest of the model.
 
@@ -63,12 +72,7 @@ class HashedWordTextEncoder(nn.Module):
         )
 
     def _ids(self, texts: list[str], hash_fn) -> Tensor:
-        ids = [hash_fn(t) for t in texts]
-        length = max(len(i) for i in ids)
-        token_ids = torch.zeros(len(ids), length, dtype=torch.long, device=self.embed.weight.device)
-        for row, row_ids in enumerate(ids):
-            token_ids[row, : len(row_ids)] = torch.tensor(row_ids, device=token_ids.device)
-        return token_ids  # (B, L), 0 = padding
+        return padded_ids(texts, hash_fn, self.embed.weight.device)
 
     def forward(self, texts: list[str]) -> tuple[Tensor, Tensor]:
         token_ids = self._ids(texts, lambda t: hash_words(t, self.vocab_size, self.max_tokens))
