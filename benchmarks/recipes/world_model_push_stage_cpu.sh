@@ -24,7 +24,7 @@ PUSHES=$($BIN/python -c "from lerobot_robodreamer.envs.split import split_instru
 { [ -f outputs/pushdemos/data/meta/info.json ] || taskset -c 1 $BIN/robodreamer-make-demos --split "$PUSHES" --episodes 500 --seed 2 $DEMOS --output outputs/pushdemos/data; } &
 wait
 [ -f outputs/detour_push/data/meta/info.json ] || $BIN/python benchmarks/recipes/merge_demos.py outputs/detour_push/data outputs/detour/data outputs/pushdemos/data
-$BIN/python benchmarks/recipes/export_autoencoder.py checkpoints/robodreamer_tabletop_cpu outputs/latent/ae
+[ -f outputs/latent/ae/latent_stats.json ] || $BIN/python benchmarks/recipes/export_autoencoder.py checkpoints/robodreamer_tabletop_cpu outputs/latent/ae
 mkdir -p outputs/pre_detour
 git archive 11a6efa checkpoints/robodreamer_tabletop_cpu checkpoints/monolithic_tabletop_cpu | tar -x -C outputs/pre_detour
 start() {  # NAME START DETOUR: the shipped NAME with the three-stage world model of commit 11a6efa, and its training log
