@@ -86,6 +86,18 @@ def load_policy(checkpoint: Path):
     return policy, pre
 
 
+def first_plan(policy, pre, batch: dict, seed: int):
+    """The policy's first plan from `batch` (one raw observation: camera frame, state, task), sampled with a
+    generator seeded by `seed` -> (T, H', W', 3) uint8 (`decode_predicted_latents`)."""
+    import torch
+
+    policy.config.save_predicted_video = True
+    policy.reset()
+    policy.last_predicted_latents = None
+    policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
+    return policy.decode_predicted_latents(policy.last_predicted_latents)
+
+
 def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = False, oracle_maps: bool = False) -> dict:
     """One episode's first plan, judged by the colour detector, beside the no-change and the oracle plans.
 
@@ -120,15 +132,9 @@ def score_episode(policy, pre, env, text: str, seed: int, goal_image: bool = Fal
     batch = {cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text}
     if goal_image:
         batch[cfg.goal_image_key] = torch.from_numpy(env.render_goal()).permute(2, 0, 1).float() / 255
-    cfg.save_predicted_video = True
-    policy.reset()
-    policy.last_predicted_latents = None
-    if oracle_maps:
-        with exact_grounding_maps(policy, first, expert_frames, text):
-            policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
-    else:
-        policy.select_action(pre(batch), generator=torch.Generator().manual_seed(seed))
-    plan = policy.decode_predicted_latents(policy.last_predicted_latents)  # (T, H', W', 3) uint8
+    maps = exact_grounding_maps(policy, first, expert_frames, text) if oracle_maps else contextlib.nullcontext()
+    with maps:
+        plan = first_plan(policy, pre, batch, seed)
 
     ins = parse_task(text)
     last_frames = {"model": resize_frames([plan[-1]], size)[0], "oracle": resize_frames([expert_frames[-1]], size)[0]}
