@@ -15,6 +15,9 @@ backbone's global average pool blurs and a far subgoal needs (the approach behin
 With ``instruction_buckets`` (not in the paper) the head also reads the instruction as a bag of hashed words: a plan's
 last frame shows where a block ends, not how it got there, and read alone it makes the IDM carry a block it was told
 to push (a carried block fails "push").
+
+`StateInverseDynamics` (not in the paper) reads no frames: the current state and a planned state G frames ahead ->
+the actions after the current one, for a world model that also plans the robot state (``plan_states``).
 """
 
 from __future__ import annotations
@@ -114,3 +117,29 @@ class InverseDynamicsModel(nn.Module):
                              f"{self.instruction_buckets}): pass instructions, one per row ({batch_size}). Got {got}.")
         # inverse_dynamics_loss repeats each row's instruction once per frame pair: padded_ids hashes it once
         return padded_ids(instructions, lambda text: hash_words(text, self.instruction_buckets, max_tokens=32), device)
+
+
+class StateInverseDynamics(nn.Module):
+    """forward(state (B,S), target (B,S), gap (B,) long | None) -> (B, actions_per_pair, A). Not in the paper.
+
+    The inverse dynamics of a state plan: the actions that take the robot from ``state`` towards ``target``, the
+    planned state ``gap`` plan frames ahead (1..max_gap; default 1). States and actions are normalised by the
+    policy's processors. An MLP on (state, target - state, the gap's learned vector): a few thousand parameters
+    that train in the world model's stage, on the same batches' state pairs.
+    """
+
+    def __init__(self, state_dim: int, action_dim: int, actions_per_pair: int, hidden_dim: int = 256, max_gap: int = 1):
+        super().__init__()
+        if max_gap < 1:
+            raise ValueError(f"max_gap must be >= 1 plan frames, got {max_gap}.")
+        self.action_dim, self.actions_per_pair, self.max_gap = action_dim, actions_per_pair, max_gap
+        self.gap_embedding = nn.Embedding(max_gap + 1, hidden_dim)  # row 0 unused: gaps are >= 1
+        self.inp = nn.Linear(2 * state_dim, hidden_dim)
+        self.mlp = nn.Sequential(nn.ReLU(), nn.Linear(hidden_dim, hidden_dim), nn.ReLU(),
+                                 nn.Linear(hidden_dim, actions_per_pair * action_dim))
+
+    def forward(self, state: Tensor, target: Tensor, gap: Tensor | None = None) -> Tensor:
+        if gap is None:
+            gap = torch.ones(state.shape[0], dtype=torch.long, device=state.device)
+        hidden = self.inp(torch.cat([state, target - state], -1)) + self.gap_embedding(gap.long().clamp(1, self.max_gap))
+        return self.mlp(hidden).view(-1, self.actions_per_pair, self.action_dim)

@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
+from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
 from lerobot_robodreamer.world_model import VideoWorldModel
 
 
@@ -40,8 +40,23 @@ def masked_action_mse(pred: Tensor, target: Tensor, is_pad: Tensor | None) -> Te
     return (err * valid).sum() / valid.sum().clamp(min=1.0)
 
 
+def goal_gaps(batch: int, pairs: int, max_goal_gap: int, device: torch.device) -> Tensor:
+    """(batch, pairs) long: for the pair starting at frame k of a K-pair window, a gap g uniform in
+    [1, min(max_goal_gap, K - k)] (all 1 at max_goal_gap = 1), so that frame k + g stays in the window."""
+    if max_goal_gap <= 1:
+        return torch.ones(batch, pairs, dtype=torch.long, device=device)
+    start = torch.arange(pairs, device=device)  # (K,)
+    room = (pairs - start).clamp(max=max_goal_gap)  # the largest gap that stays in the window
+    return 1 + (torch.rand(batch, pairs, device=device) * room).long().clamp(max=room - 1)
+
+
 def medoid_plan(videos: Tensor) -> Tensor:
-    """videos (N, B, C, T, H, W): N sampled plans per row -> (B, C, T, H, W), each row's medoid.
+    """videos (N, B, C, T, H, W): N sampled plans per row -> (B, C, T, H, W), each row's medoid (`medoid_index`)."""
+    return videos[medoid_index(videos), torch.arange(videos.shape[1], device=videos.device)]
+
+
+def medoid_index(videos: Tensor) -> Tensor:
+    """videos (N, B, C, T, H, W): N sampled plans per row -> (B,) long, the index of each row's medoid.
 
     The medoid is the sample with the least summed distance (RMS over pixels, not squared, so that one outlier
     does not pull the choice towards itself) to the others: the plan most of the samples agree on. A wrong plan
@@ -50,16 +65,17 @@ def medoid_plan(videos: Tensor) -> Tensor:
     n, b = videos.shape[:2]
     flat = videos.reshape(n, b, -1).float()
     distances = (flat[:, None] - flat[None]).pow(2).mean(-1).sqrt()  # (N, N, B)
-    best = distances.sum(1).argmin(0)  # (B,)
-    return videos[best, torch.arange(b, device=videos.device)]
+    return distances.sum(1).argmin(0)  # (B,)
 
 
 class RoboDreamerPlanner(nn.Module):
-    def __init__(self, world_model: VideoWorldModel, inverse_dynamics: InverseDynamicsModel, frame_stride: int):
+    def __init__(self, world_model: VideoWorldModel, inverse_dynamics: InverseDynamicsModel, frame_stride: int,
+                 state_inverse_dynamics: StateInverseDynamics | None = None):
         super().__init__()
         self.world_model = world_model
         self.inverse_dynamics = inverse_dynamics
         self.frame_stride = frame_stride
+        self.state_inverse_dynamics = state_inverse_dynamics  # a state-planning world model's reader (None = none)
 
     def inverse_dynamics_loss(self, frames: Tensor, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
                               plan_noise: float = 0.0, max_goal_gap: int = 1, instructions: list[str] | None = None) -> Tensor:
@@ -78,21 +94,30 @@ class RoboDreamerPlanner(nn.Module):
         b, k1 = frames.shape[:2]
         pairs = k1 - 1
         frame_a = frames[:, :-1].reshape(b * pairs, *frames.shape[2:])
-        if max_goal_gap > 1:
-            start = torch.arange(pairs, device=frames.device)  # (K,)
-            room = (pairs - start).clamp(max=max_goal_gap)  # the largest gap that stays in the window
-            gap = 1 + (torch.rand(b, pairs, device=frames.device) * room).long().clamp(max=room - 1)  # (B, K)
-            frame_b = frames[torch.arange(b, device=frames.device)[:, None], start + gap]  # (B, K, C, H, W)
-            frame_b = frame_b.reshape(b * pairs, *frames.shape[2:])
-        else:
-            gap = torch.ones(b, pairs, dtype=torch.long, device=frames.device)
-            frame_b = frames[:, 1:].reshape(b * pairs, *frames.shape[2:])
+        gap = goal_gaps(b, pairs, max_goal_gap, frames.device)  # (B, K)
+        start = torch.arange(pairs, device=frames.device)
+        frame_b = frames[torch.arange(b, device=frames.device)[:, None], start + gap]  # (B, K, C, H, W)
+        frame_b = frame_b.reshape(b * pairs, *frames.shape[2:])
         per_pair = None if instructions is None else [text for text in instructions for _ in range(pairs)]  # row-major
         pred = self.inverse_dynamics(frame_a, frame_b, states[:, :-1].reshape(b * pairs, -1),
                                      gap.reshape(b * pairs), per_pair)  # (B*K, stride, A)
         target = actions.reshape(b * pairs, self.frame_stride, -1)
         is_pad = None if action_is_pad is None else action_is_pad.reshape(b * pairs, self.frame_stride)
         return masked_action_mse(pred, target, is_pad)
+
+    def state_inverse_dynamics_loss(self, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
+                                    max_goal_gap: int = 1) -> Tensor:
+        """states (B, K+1, S), actions (B, K*stride, A) -> masked MSE of `StateInverseDynamics` (not in the paper):
+        the pairs of `inverse_dynamics_loss` (state k, state k + g) with g uniform in [1, min(max_goal_gap, K - k)]."""
+        if self.state_inverse_dynamics is None:
+            raise ValueError("This planner has no state inverse dynamics (plan_states=false).")
+        b, pairs = states.shape[0], states.shape[1] - 1
+        gap = goal_gaps(b, pairs, max_goal_gap, states.device)  # (B, K)
+        target = states[torch.arange(b, device=states.device)[:, None], torch.arange(pairs, device=states.device) + gap]
+        pred = self.state_inverse_dynamics(states[:, :-1].reshape(b * pairs, -1), target.reshape(b * pairs, -1),
+                                           gap.reshape(b * pairs))  # (B*K, stride, A)
+        is_pad = None if action_is_pad is None else action_is_pad.reshape(b * pairs, self.frame_stride)
+        return masked_action_mse(pred, actions.reshape(b * pairs, self.frame_stride, -1), is_pad)
 
     def imagined_inverse_dynamics_loss(self, frame: Tensor, state: Tensor, actions: Tensor, action_is_pad: Tensor | None,
                                        instructions: list[str], components: list[list[str]], plan_frame: int = 0,
@@ -134,12 +159,18 @@ class RoboDreamerPlanner(nn.Module):
     def plan(self, frame: Tensor, state: Tensor, instructions: list[str], components: list[list[str]],
              num_actions: int, num_frames: int, num_inference_steps: int, guidance_scale: float,
              generator: torch.Generator | None = None, noise: Tensor | None = None, use_ema: bool = True,
-             batched: bool = True, samples: int = 1, **condition_kwargs) -> tuple[Tensor, Tensor]:
-        """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W).
+             batched: bool = True, samples: int = 1, return_states: bool = False,
+             **condition_kwargs) -> tuple[Tensor, ...]:
+        """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W)
+        [, planned states (B, T, S) with ``return_states``, for a world model that plans them].
 
         condition_kwargs: ``goals`` / ``use_language`` of `VideoWorldModel.sample` (multimodal components).
         samples > 1: imagine that many plans per row in one batch and keep each row's `medoid_plan`.
         """
+        plans_states = self.world_model.state_channels > 0
+        if plans_states:
+            condition_kwargs = {**condition_kwargs, "state": state, "return_states": True}
+        planned_states = None
         if samples > 1:
             if noise is not None:
                 raise ValueError("samples > 1 draws its own noise per sample; got a fixed `noise` as well.")
@@ -151,12 +182,26 @@ class RoboDreamerPlanner(nn.Module):
             goals = condition_kwargs.get("goals")
             if goals is not None:
                 condition_kwargs = {**condition_kwargs, "goals": {m: repeat(g) for m, g in goals.items()}}
+            if plans_states:
+                condition_kwargs["state"] = repeat(state)
             videos = self.world_model.sample(repeat(frame), instructions * samples, components * samples, num_frames,
                                              num_inference_steps, guidance_scale, generator=generator,
                                              use_ema=use_ema, batched=batched, **condition_kwargs)
-            video = medoid_plan(videos.reshape(samples, b, *videos.shape[1:]))
+            if plans_states:
+                videos, planned_states = videos
+            best = medoid_index(videos.reshape(samples, b, *videos.shape[1:]))  # (B,)
+            rows = best * b + torch.arange(b, device=best.device)  # sample-major
+            video = videos[rows]
+            planned_states = None if planned_states is None else planned_states[rows]
         else:
             video = self.world_model.sample(frame, instructions, components, num_frames, num_inference_steps,
                                             guidance_scale, generator=generator, noise=noise, use_ema=use_ema,
                                             batched=batched, **condition_kwargs)
-        return self.actions_from_plan(frame, video, state, num_actions, instructions), video
+            if plans_states:
+                video, planned_states = video
+        actions = self.actions_from_plan(frame, video, state, num_actions, instructions)
+        if return_states:
+            if planned_states is None:
+                raise ValueError("return_states needs a world model that plans states (plan_states=true).")
+            return actions, video, planned_states
+        return actions, video

@@ -16,6 +16,10 @@ Design (each choice is a config field of `VideoUNetConfig`):
   condition, so a goal stays one component of the composition. (The paper feeds goals as tokens only.)
 - Optional grounding channels (``grounding_channels``, not in the paper): a condition's grounding map
   (`grounding.GroundingMap`, where its words point in the current frame), on the input the same way.
+- Optional state channels (``state_channels``, not in the paper): the robot state of every plan frame, diffused
+  with the frames as constant maps on S more channels of the noisy video and of the current frame (which then
+  carries the current state). They join the input after every other channel and the output after the frame's, so a
+  checkpoint without them widens into one with them (zeros on the new inputs and outputs) and starts unchanged.
 - Super-resolution stages of the cascade (`cascade.py`) also take the upsampled low-resolution plan on
   channels (``extra_video_channels``) and the level of the noise augmentation applied to it
   (``noise_level_conditioning``, Imagen's conditioning augmentation), which joins the time embedding.
@@ -50,6 +54,7 @@ class VideoUNetConfig:
     noise_level_conditioning: bool = False  # cascade: embed the low-res input's augmentation level
     goal_channels: int = 0  # a goal image's channels on the input (0 = goals reach the U-Net as tokens only)
     grounding_channels: int = 0  # a condition's grounding map on the input (0 = none; not in the paper)
+    state_channels: int = 0  # the robot state per plan frame, as constant maps (0 = none; not in the paper)
 
     def __post_init__(self):
         if len(self.attention_levels) != len(self.channels):
@@ -188,8 +193,8 @@ class VideoUNet(nn.Module):
         self.pooled_cond = nn.Linear(cfg.cond_dim, embed_dim)
         # Noisy frames and the current frame, concatenated on channels (paper: 6 in, 3 out); a
         # super-resolution stage adds the upsampled low-resolution plan (9 in).
-        self.stem = PseudoConv3d(2 * cfg.in_channels + cfg.extra_video_channels + cfg.goal_channels + cfg.grounding_channels,
-                                 ch[0])
+        self.stem = PseudoConv3d(2 * cfg.in_channels + cfg.extra_video_channels + cfg.goal_channels + cfg.grounding_channels
+                                 + 2 * cfg.state_channels, ch[0])
 
         n_levels, n_blocks = len(ch), cfg.res_blocks_per_level
         self.down = nn.ModuleList()
@@ -220,7 +225,7 @@ class VideoUNet(nn.Module):
                 if lvl > 0 else nn.Identity()
             )
         self.out_norm = nn.GroupNorm(cfg.norm_groups, prev)
-        self.out_conv = PseudoConv3d(prev, cfg.in_channels)
+        self.out_conv = PseudoConv3d(prev, cfg.in_channels + cfg.state_channels)
         nn.init.zeros_(self.out_conv.spatial.weight)
         nn.init.zeros_(self.out_conv.spatial.bias)
         # Created last, so that the default network's initialisation (parameter order) is unchanged.
@@ -243,7 +248,8 @@ class VideoUNet(nn.Module):
     def forward(self, noisy: Tensor, timesteps: Tensor, first_frame: Tensor, tokens: Tensor, mask: Tensor,
                 extra_video: Tensor | None = None, noise_level: Tensor | None = None,
                 goal_image: Tensor | None = None, grounding: Tensor | None = None) -> Tensor:
-        """noisy (B, C, T, H, W), timesteps (B,), first_frame (B, C, H, W), tokens (B, L, D), mask (B, L);
+        """noisy (B, C [+ S], T, H, W), timesteps (B,), first_frame (B, C [+ S], H, W), tokens (B, L, D), mask (B, L)
+        (+ S: the state maps, with state_channels; the output has the same C [+ S] channels);
         extra_video (B, extra_video_channels, T, H, W) and noise_level (B,) for a super-resolution stage;
         goal_image (B, goal_channels, H, W) with goal_channels (None = zeros: a condition without a goal);
         grounding (B, grounding_channels, H, W) with grounding_channels (None = zeros: the null condition)."""
@@ -260,6 +266,12 @@ class VideoUNet(nn.Module):
                 raise ValueError("This U-Net conditions on a noise level (noise_level_conditioning): pass noise_level (B,).")
             emb = emb + self.noise_level_mlp(sinusoidal_embedding(noise_level, self.cfg.channels[0]))
         # 2. pre-process: the current frame (and a low-res plan) join every noisy frame on channels
+        c = self.cfg.in_channels
+        if noisy.shape[1] != c + self.cfg.state_channels or first_frame.shape[1] != noisy.shape[1]:
+            raise ValueError(f"noisy and first_frame must have in_channels + state_channels = {c} + "
+                             f"{self.cfg.state_channels} channels: got {noisy.shape[1]} and {first_frame.shape[1]}.")
+        states = [noisy[:, c:], first_frame[:, c:, None].expand(-1, -1, t, -1, -1)]  # empty without state_channels
+        noisy, first_frame = noisy[:, :c], first_frame[:, :c]
         inputs = [noisy, first_frame[:, :, None].expand(-1, -1, t, -1, -1)]
         if self.cfg.extra_video_channels:
             if extra_video is None or extra_video.shape[1] != self.cfg.extra_video_channels:
@@ -278,7 +290,9 @@ class VideoUNet(nn.Module):
             if value.shape != (b, channels, h, w):
                 raise ValueError(f"{name} must be {(b, channels, h, w)}: got {tuple(value.shape)}.")
             inputs.append(value[:, :, None].expand(-1, -1, t, -1, -1))
-        x = torch.cat(inputs, dim=1)  # (B, 2C [+ C_extra], T, H, W)
+        if self.cfg.state_channels:  # last, so that a checkpoint without them widens by appending input channels
+            inputs += states
+        x = torch.cat(inputs, dim=1)  # (B, 2C [+ C_extra] [+ 2S], T, H, W)
         x = self.stem(x)
         # 3. down
         skips = [x]

@@ -46,6 +46,9 @@ from lerobot_robodreamer.video_unet import VideoUNet, VideoUNetConfig
 
 COMPOSITIONS = ("compositional", "monolithic")
 
+# State maps carry the normalised state times this: the sampler clips the diffused residual (future - current) / 2 to
+# [-1, 1], and a 32-step plan moves the TCP or the fingers by up to about 3 standard deviations.
+STATE_MAP_SCALE = 0.5
 
 class ConditionalDenoiser(nn.Module):
     """The trainable parts: the U-Net, the text encoder, the learned null condition (one token) and, when
@@ -105,6 +108,12 @@ class VideoWorldModel(nn.Module):
     grounding_teacher_forcing: > 0 (not in the paper): the U-Net reads the maps' target channels as probabilities (the
         sigmoids of their logits), and in training each language condition gets its true target there instead, with
         this probability, so the U-Net learns to draw what an exact map says while the map is still being learned.
+    The U-Net's ``state_channels`` S > 0 (not in the paper): the model also plans the robot state. Each plan frame
+    carries its (normalised) state as S constant maps after the frame's channels, and the current frame the current
+    state, diffused like the frames (residual to the current ones). Training then needs ``states`` (B, T+1, S),
+    sampling the current state; `sample` with ``return_states`` also returns the planned states (B, T, S), the
+    spatial mean of their maps. Why: the frames draw where a block goes but not the gripper's path to it, which a
+    push needs; a few numbers per frame are a target the loss cannot overlook among the table's pixels.
     grounding_shared: (not in the paper) every language pass reads one canvas, the channel-wise maximum of the maps
         of all the instruction's components (each still computed from its own component alone), instead of its own
         component's map; the tokens stay per component. With the roles target the verb phrase draws where the object
@@ -176,6 +185,10 @@ class VideoWorldModel(nn.Module):
             raise ValueError(f"grounding_teacher_forcing must be in [0, 1]: got {grounding_teacher_forcing}.")
         self.grounding_teacher_forcing = grounding_teacher_forcing
         self.grounding_shared = grounding_shared
+        self.state_channels = unet_config.state_channels
+        if self.state_channels and (self.is_super_resolution or self.goal_channels):
+            raise ValueError("A world model that plans states (state_channels) supports neither cascade stages nor goal "
+                             "channels.")
         self.denoiser = ConditionalDenoiser(VideoUNet(unet_config), text_encoder, unet_config.cond_dim, goal_encoder, perceiver,
                                             grounding)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
@@ -192,20 +205,49 @@ class VideoWorldModel(nn.Module):
         return hasattr(self, "autoencoder")
 
     def diffused_shape(self, video_shape: tuple[int, ...]) -> tuple[int, ...]:
-        """The shape the U-Net diffuses for a plan video of ``(B, C, T, H, W)``: the same, or its latents'."""
-        if not self.is_latent:
-            return tuple(video_shape)
-        b, _, t, h, w = video_shape
-        f = self.autoencoder.downsampling
-        return (b, self.autoencoder.vae.config.latent_channels, t, h // f, w // f)
+        """The shape the U-Net diffuses for a plan video of ``(B, C, T, H, W)``: the same, or its latents', with
+        ``state_channels`` more channels."""
+        b, c, t, h, w = video_shape
+        if self.is_latent:
+            f = self.autoencoder.downsampling
+            c, h, w = self.autoencoder.vae.config.latent_channels, h // f, w // f
+        return (b, c + self.state_channels, t, h, w)
 
-    def _encode(self, future: Tensor, first_frame: Tensor) -> tuple[Tensor, Tensor]:
+    def _encode(self, future: Tensor, first_frame: Tensor, states: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """Frames -> what the U-Net diffuses: the same frames, or a latent model's latents (memoised: training and
-        probing read the same dataset frames again and again)."""
-        if not self.is_latent:
+        probing read the same dataset frames again and again), with the states (B, T+1, S) as maps (`state_maps`)."""
+        if self.is_latent:
+            ae = self.autoencoder
+            future, first_frame = ae.encode_video(future, memoise=True), ae.encode(first_frame, memoise=True)
+        if not self.state_channels:
             return future, first_frame
-        ae = self.autoencoder
-        return ae.encode_video(future, memoise=True), ae.encode(first_frame, memoise=True)
+        maps = self.state_maps(states, future.shape[2] + 1, future.shape[-1])  # (B, S, T+1, h, w)
+        return torch.cat([future, maps[:, :, 1:]], 1), torch.cat([first_frame, maps[:, :, 0]], 1)
+
+    def state_maps(self, states: Tensor | None, num_states: int, size: int) -> Tensor:
+        """states (B, N, S) -> (B, S, N, size, size) constant maps, checked against ``state_channels``."""
+        if states is None or states.dim() != 3 or states.shape[1:] != (num_states, self.state_channels):
+            got = None if states is None else tuple(states.shape)
+            raise ValueError(f"This world model plans the robot state (state_channels={self.state_channels}): it needs "
+                             f"states of shape (B, {num_states}, {self.state_channels}) (the current one first). Got {got}.")
+        maps = STATE_MAP_SCALE * states.transpose(1, 2)[..., None, None]
+        return maps.expand(-1, -1, -1, size, size).to(torch.float32)
+
+    def constant_state_noise(self, noise: Tensor) -> Tensor:
+        """Noise (B, C + S, T, h, w) -> the same with each state map's noise one draw per frame (its top-left value),
+        so a state map stays constant through the diffusion: the U-Net then learns the state's path, not to
+        reproduce per-position noise that the maps' mean would average away anyway."""
+        if not self.state_channels:
+            return noise
+        c = noise.shape[1] - self.state_channels
+        return torch.cat([noise[:, :c], noise[:, c:, :, :1, :1].expand_as(noise[:, c:])], 1)
+
+    def split_states(self, diffused: Tensor) -> tuple[Tensor, Tensor | None]:
+        """What the U-Net diffuses (B, C + S, T, h, w) -> the frames' part and the states (B, T, S) (None without)."""
+        if not self.state_channels:
+            return diffused, None
+        c = diffused.shape[1] - self.state_channels
+        return diffused[:, :c], diffused[:, c:].mean((-2, -1)).transpose(1, 2) / STATE_MAP_SCALE
 
     # ---- conditions -------------------------------------------------------------------------------------
     def conditions_for(self, instruction: str, components: list[str]) -> list[str]:
@@ -306,7 +348,10 @@ class VideoWorldModel(nn.Module):
     def from_target(self, x0: Tensor, first_frame: Tensor, low_res: Tensor | None = None) -> Tensor:
         reference = low_res if low_res is not None else first_frame[:, :, None]
         out = reference + 2 * x0 if self.diffuse_residual else x0
-        return out if self.is_latent else out.clamp(-1, 1)  # latents are standardised, not in [-1, 1]
+        if self.is_latent:  # latents are standardised, not in [-1, 1]
+            return out
+        c = out.shape[1] - self.state_channels  # pixels are clamped to [-1, 1]; normalised states are not
+        return torch.cat([out[:, :c].clamp(-1, 1), out[:, c:]], 1)
 
     def _low_res_context(self, low_res: Tensor | None, level: float | None, generator: torch.Generator | None) -> tuple[Tensor, ...]:
         """A super-resolution stage's extra network inputs: the noise-augmented low-res plan and its level."""
@@ -329,8 +374,10 @@ class VideoWorldModel(nn.Module):
     def loss(self, future: Tensor, first_frame: Tensor, instructions: list[str], components: list[list[str]],
              generator: torch.Generator | None = None, rng: random.Random | None = None,
              goals: dict[str, Tensor] | None = None, low_res: Tensor | None = None,
-             chosen: list[list[Condition]] | None = None) -> tuple[Tensor, dict]:
+             chosen: list[list[Condition]] | None = None, states: Tensor | None = None) -> tuple[Tensor, dict]:
         """Hybrid denoising loss. future: (B, C, T, H, W), first_frame: (B, C, H, W), both in [-1, 1].
+
+        states: (B, T+1, S) normalised robot states of the current and the plan frames (``state_channels`` only).
 
         goals: {modality: (B, 3, H, W)} for the model's goal modalities; low_res: (B, C, T, H, W), the
         upsampled low-resolution plan (super-resolution stages only); chosen: the conditions per sample,
@@ -339,9 +386,9 @@ class VideoWorldModel(nn.Module):
         rng = rng or random.Random(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
         b, device = future.shape[0], future.device
         pixel_future, pixel_frame = future, first_frame
-        future, first_frame = self._encode(future, first_frame)
+        future, first_frame = self._encode(future, first_frame, states)
         x0 = self.to_target(future, first_frame, low_res)
-        noise = torch.randn(x0.shape, generator=generator, device=device)
+        noise = self.constant_state_noise(torch.randn(x0.shape, generator=generator, device=device))
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (b,), generator=generator, device=device)
         noisy = self.scheduler.add_noise(x0, noise, t)
         context = self._low_res_context(low_res, None, generator)
@@ -376,12 +423,18 @@ class VideoWorldModel(nn.Module):
 
         target = training_target(self.scheduler, x0, noise, t)
         squared = (averaged - target).pow(2)
-        if self.motion_loss_weight:
-            squared = squared * motion_weights(future, first_frame, self.motion_loss_weight)
+        if self.motion_loss_weight:  # the frames' change decides where to weigh; the state maps keep weight 1
+            frames_future, frames_first = future[:, : future.shape[1] - self.state_channels], first_frame[:, : first_frame.shape[1] - self.state_channels]
+            weights = motion_weights(frames_future, frames_first, self.motion_loss_weight)  # (B, 1, T, h, w)
+            if self.state_channels:
+                weights = torch.cat([weights.expand_as(frames_future), torch.ones_like(future[:, frames_future.shape[1]:])], 1)
+            squared = squared * weights
         per_sample = squared.flatten(1).mean(1)
         weight = min_snr_weight(self.scheduler, t, self.min_snr_gamma)
         loss = (weight * per_sample).mean()
         info = {"diffusion_loss": loss.item(), "conditions_per_sample": sum(map(len, chosen)) / b}
+        if self.state_channels:  # the states' share of the error, unweighted: how well the path is learned
+            info["state_loss"] = squared[:, -self.state_channels:].mean().item()
         if maps is not None:
             grounding_loss = shared_loss
             if map_target is not None:
@@ -457,7 +510,7 @@ class VideoWorldModel(nn.Module):
     @torch.no_grad()
     def denoising_error(self, future: Tensor, first_frame: Tensor, conditions: list[list[Condition]], noise: Tensor,
                         timesteps: Tensor, use_ema: bool = True, goals: dict[str, Tensor] | None = None,
-                        guidance_scale: float = 1.0) -> Tensor:
+                        guidance_scale: float = 1.0, states: Tensor | None = None) -> Tensor:
         """Per-sample squared error ``(B,)`` of the composed prediction of the diffusion target (v), unweighted.
 
         The training objective's error for given conditions (a list per sample, averaged as in training),
@@ -465,13 +518,15 @@ class VideoWorldModel(nn.Module):
         sets can be compared per sample, e.g. the true instruction against a counterfactual one
         (`benchmarks/tabletop_grounding_probe.py`). Reads the EMA weights by default, as sampling does.
         ``guidance_scale`` w != 1 scores the guided prediction ``null + w * (composed - null)`` instead,
-        what a sampling step at that scale is given (the composed prediction is w = 1).
+        what a sampling step at that scale is given (the composed prediction is w = 1). ``states`` (B, T+1, S): a
+        state-planning model's (as in `loss`).
         """
         if self.is_super_resolution:
             raise ValueError("denoising_error is defined for a base world model, not a super-resolution stage.")
         pixel_frame = first_frame
-        future, first_frame = self._encode(future, first_frame)
+        future, first_frame = self._encode(future, first_frame, states)
         x0 = self.to_target(future, first_frame)
+        noise = self.constant_state_noise(noise)
         noisy = self.scheduler.add_noise(x0, noise, timesteps)
         pred, _ = self._composed_prediction(noisy, timesteps, first_frame, conditions, goals, (), use_ema=use_ema,
                                             pixel_frame=pixel_frame)
@@ -500,16 +555,24 @@ class VideoWorldModel(nn.Module):
     def sample(self, first_frame: Tensor, instructions: list[str], components: list[list[str]], num_frames: int,
                num_inference_steps: int, guidance_scale: float, generator: torch.Generator | None = None,
                noise: Tensor | None = None, use_ema: bool = True, batched: bool = True,
-               goals: dict[str, Tensor] | None = None, use_language: bool = True, low_res: Tensor | None = None) -> Tensor:
+               goals: dict[str, Tensor] | None = None, use_language: bool = True, low_res: Tensor | None = None,
+               state: Tensor | None = None, return_states: bool = False) -> Tensor | tuple[Tensor, Tensor]:
         """Imagine the next `num_frames` frames. first_frame: (B, C, H, W) in [-1, 1] -> (B, C, T, H, W).
 
         goals: {modality: (B, 3, H, W)}: every modality given (and trained) is one more component;
         use_language=False composes the goal components only; low_res: a super-resolution stage's input.
+        state: (B, S), the current normalised robot state (needed with ``state_channels``); return_states: also
+        return the planned states (B, T, S) of a state-planning model.
         """
+        if return_states and not self.state_channels:
+            raise ValueError("return_states needs a world model that plans states (state_channels > 0).")
         modalities = tuple(m for m in self.goal_modalities if goals is not None and m in goals)
         pixel_frame = first_frame
         if self.is_latent:  # noise, when given, is in the latent shape: `diffused_shape`
             first_frame = self.autoencoder.encode(first_frame)
+        if self.state_channels:
+            first_frame = torch.cat([first_frame, self.state_maps(None if state is None else state[:, None], 1,
+                                                                  first_frame.shape[-1])[:, :, 0]], 1)
         conditions = self.sampling_conditions(instructions, components, modalities, use_language)
         tokens, token_mask = self.encode_conditions(conditions, use_ema=use_ema, goals=goals)  # (B, S, L, D)
         n = tokens.shape[1] - 1
@@ -526,16 +589,20 @@ class VideoWorldModel(nn.Module):
             maps = self.grounding_inputs(maps, conditions)
         slot_inputs = {name: v for name, v in (("goal_image", goal_image), ("grounding", maps)) if v is not None}
         sampler = VideoSampler(self.scheduler, num_inference_steps, guidance_scale)
+        if self.state_channels:  # the state maps' initial noise is constant per frame, as in training
+            shape = (first_frame.shape[0], c, num_frames, h, w)
+            noise = noise if noise is not None else torch.randn(shape, generator=generator, device=first_frame.device)
+            noise = self.constant_state_noise(noise)
         x0 = sampler.sample(
             self._ema_unet if use_ema else self.denoiser.unet,
             first_frame, tokens, token_mask, component_mask,
             shape=(first_frame.shape[0], c, num_frames, h, w), generator=generator, noise=noise, batched=batched,
             context=context, slot_inputs=slot_inputs or None,
         )
-        plan = self.from_target(x0, first_frame, low_res)
+        plan, states = self.split_states(self.from_target(x0, first_frame, low_res))
         if self.is_latent:
             plan = self.autoencoder.decode_video(plan)
-        return plan
+        return (plan, states) if return_states else plan
 
     @torch.no_grad()
     def update_ema(self) -> None:

@@ -36,7 +36,10 @@ from lerobot_robodreamer.image_backbones import IMAGE_BACKBONES
 from lerobot_robodreamer.text_encoding import check_text_encoder_fields
 
 GOAL_MODALITIES = ("goal_image", "goal_sketch")
-TRAIN_PARTS = ("world_model", "inverse_dynamics")
+TRAIN_PARTS = ("world_model", "inverse_dynamics")  # the default: both, in one joint run (the paper)
+# what train_parts may name: also the state inverse dynamics of a state-planning world model (plan_states)
+TRAIN_PART_CHOICES = (*TRAIN_PARTS, "state_inverse_dynamics")
+ACT_FROM = ("frames", "states")
 GOAL_IMAGE_SOURCES = ("episode_last_frame", "feature")
 # Where a goal image may come from at inference, first match wins: the configured key (a dataset feature
 # or an observation the caller adds), what lerobot-eval makes of an env camera named "goal_image"
@@ -227,6 +230,16 @@ class RoboDreamerConfig(PreTrainedConfig):
     # and a carry to the same place, whose plans end alike, give different actions. Zero-initialised, so a stage
     # trained without it continues.
     idm_instruction: bool = False
+    # Not in the paper: the world model also plans the robot state of every plan frame (`VideoWorldModel`'s
+    # state_channels), and a state inverse dynamics (an MLP on the current and a planned state) learns its actions,
+    # in a stage with train_parts=[world_model, state_inverse_dynamics]. Why: the frames draw where a block goes
+    # but not the gripper's path to it, which a push needs (docs/results.md, session 24). A checkpoint without
+    # states widens into one with them (`--policy.path=<ckpt> --policy.plan_states=true`) and starts unchanged.
+    plan_states: bool = False
+    # Not in the paper, with track_plan: what the tracked loop reads its actions from: "frames" (the inverse dynamics
+    # on the real frame and a plan frame) or "states" (the state inverse dynamics on the real state and the planned
+    # state of the same plan frame; needs plan_states).
+    act_from: str = "frames"
 
     # Which networks lerobot-train optimises. Both by default (one joint run, as in the paper). The two
     # never share parameters, so a second stage `--policy.path=<checkpoint> --policy.train_parts=[inverse_dynamics]`
@@ -334,8 +347,17 @@ class RoboDreamerConfig(PreTrainedConfig):
             raise ValueError(f"plan_samples must be >= 1, and 1 with plan_noise='episode' (whose one noise would give "
                              f"identical samples). Got {self.plan_samples=}, {self.plan_noise=!r}.")
         self.train_parts = _str_tuple(self.train_parts)
-        if not self.train_parts or any(p not in TRAIN_PARTS for p in self.train_parts):
-            raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PARTS}. Got {self.train_parts=}.")
+        if not self.train_parts or any(p not in TRAIN_PART_CHOICES for p in self.train_parts):
+            raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PART_CHOICES}. Got {self.train_parts=}.")
+        if "state_inverse_dynamics" in self.train_parts and not self.plan_states:
+            raise ValueError("train_parts=[..., state_inverse_dynamics] trains the reader of planned states: it needs "
+                             "plan_states=true.")
+        if self.act_from not in ACT_FROM or (self.act_from == "states" and not (self.plan_states and self.track_plan)):
+            raise ValueError(f"act_from must be one of {ACT_FROM}; 'states' reads the planned states in the tracked "
+                             f"loop, so it needs plan_states=true and track_plan=true. Got {self.act_from=!r}, "
+                             f"{self.plan_states=}, {self.track_plan=}.")
+        if self.plan_states and (self.goal_image_channels or self.cascade_stage or self.super_resolution_paths):
+            raise ValueError("plan_states supports neither goal_image_channels nor the super-resolution cascade.")
         if self.plan_noise not in ("fresh", "episode"):
             raise ValueError(f"plan_noise must be 'fresh' (new noise every re-plan) or 'episode' (one draw per episode). "
                              f"Got {self.plan_noise=!r}.")

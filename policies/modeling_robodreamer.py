@@ -38,7 +38,7 @@ from lerobot_robodreamer.cascade import check_stage_chain, low_res_condition, re
 from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
 from lerobot_robodreamer.grounding import GroundingMap
 from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encoder, sketch_to_encoder_input
-from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel
+from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
 from lerobot_robodreamer.perceiver import PerceiverResampler
 from lerobot_robodreamer.planner import RoboDreamerPlanner, prepare_frames
 from lerobot_robodreamer.text_encoding import make_text_encoder
@@ -70,7 +70,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
     # ---- LeRobot contract -------------------------------------------------------------------------------
     def get_optim_params(self) -> list[torch.nn.Parameter]:
         """The parameters of the networks in `train_parts` (all of them by default)."""
-        parts = [getattr(self.planner, part) for part in self.config.train_parts]
+        parts = [getattr(self.planner, part) for part in self.config.train_parts]  # plan_states builds the state IDM
         return [p for part in parts for p in part.parameters() if p.requires_grad]
 
     def reset(self) -> None:
@@ -79,6 +79,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         self._action_queue: deque[Tensor] = deque()
         self._episode_noise: Tensor | None = None
         self._tracked_plan: Tensor | None = None  # track_plan: the plan being followed, (B, C, T, H, W)
+        self._tracked_states: Tensor | None = None  # and, with plan_states, its planned states (B, T, S)
         self._tracked_steps = 0  # how many of its steps the loop has taken
 
     def update(self) -> None:
@@ -106,7 +107,15 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             first, future = frames[:, 0], frames[:, 1:].transpose(1, 2)  # (B, C, S, S), (B, C, K, S, S)
             tasks, components = self._tasks_and_components(batch, images.shape[0])
             low_res = low_res_condition(future, cfg.cascade_resolutions[cfg.cascade_stage - 1]) if cfg.is_super_resolution else None
-            loss, info = self.planner.world_model.loss(future, first, tasks, components, goals=goals, low_res=low_res)
+            states = self._require(batch, OBS_STATE)[:, :k1] if cfg.plan_states else None
+            loss, info = self.planner.world_model.loss(future, first, tasks, components, goals=goals, low_res=low_res,
+                                                       states=states)
+        if "state_inverse_dynamics" in cfg.train_parts:  # the reader of planned states (not in the paper)
+            state_loss = self.planner.state_inverse_dynamics_loss(
+                self._require(batch, OBS_STATE)[:, :k1], self._require(batch, ACTION), batch.get(f"{ACTION}_is_pad"),
+                max_goal_gap=cfg.idm_goal_gap)
+            info["state_idm_loss"] = state_loss.item()
+            loss = loss + cfg.idm_loss_weight * state_loss
         if "inverse_dynamics" in cfg.train_parts:
             states = self._require(batch, OBS_STATE)[:, :k1]
             actions = self._require(batch, ACTION)
@@ -140,11 +149,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             noise = self._episode_plan_noise(frame, generator)
         sampling = dict(generator=generator, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance)
         num_actions = 0 if cfg.track_plan else cfg.replan_every  # track_plan reads the plan itself, below
-        actions, video = self.planner.plan(
+        actions, video, *planned_states = self.planner.plan(
             frame, state, tasks, components,
             num_actions=num_actions, num_frames=cfg.plan_frames,
             num_inference_steps=cfg.num_inference_steps, guidance_scale=cfg.guidance_scale,
-            noise=noise, samples=cfg.plan_samples, **sampling, **self._plan_conditions(batch),
+            noise=noise, samples=cfg.plan_samples, return_states=cfg.plan_states, **sampling, **self._plan_conditions(batch),
         )
         actions_video = video  # the plan the actions are read from (the base stage's or the cascade's last)
         for stage in self.super_resolution_stages():  # the cascade: refine the plan stage by stage
@@ -158,6 +167,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 actions_video = video
         if cfg.track_plan:  # the first actions, like the later ones, from the real frame and the plan's next frame
             self._tracked_plan, self._tracked_steps = actions_video, 0
+            self._tracked_states = planned_states[0] if planned_states else None
             actions = self._follow_tracked_plan(batch)
         if cfg.save_predicted_video:
             self.last_predicted_latents = video  # (B, C, T, H, W); lerobot-eval concatenates on dim 2
@@ -212,6 +222,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         gap = torch.full((frame.shape[0],), index + 1 - passed, dtype=torch.long, device=frame.device)
         read_every = cfg.track_read_every or cfg.frame_stride
         self._tracked_steps += read_every
+        if cfg.act_from == "states":  # the planned state of the same plan frame, read by the state IDM
+            return self.planner.state_inverse_dynamics(state, self._tracked_states[:, index], gap)[:, :read_every]
         tasks = self._tasks_and_components(batch, frame.shape[0])[0] if cfg.idm_instruction else None
         return reader.planner.inverse_dynamics(frame, target, state, gap, tasks)[:, :read_every]
 
@@ -234,9 +246,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
 
         ``--policy.path=<checkpoint> --policy.train_parts=[<part>]`` with overrides that change that part's shapes:
         - the inverse dynamics at a new plan layout (``--policy.frame_stride=4``: its action head's last layer);
-        - a new world model (e.g. ``--policy.latent_world_model=true``), keeping the checkpoint's inverse dynamics.
+        - a new world model (e.g. ``--policy.latent_world_model=true``), keeping the checkpoint's inverse dynamics;
+        - a world model that also plans states (``--policy.plan_states=true``): its U-Net gains state channels.
         The checkpoint's tensors that fit are loaded; a weight that only gained input channels keeps its trained
-        ones and starts the new ones at zero; other tensors of another shape start from their initialisation,
+        ones and starts the new ones at zero; a tensor that also gained output channels (no dimension shrank) keeps
+        its trained block and starts the rest from its initialisation; other tensors of another shape start from their initialisation,
         with a warning naming them. A shape mismatch in a part the stage does not train is an error naming the
         tensors. Tensors the checkpoint lacks (a new autoencoder) keep what the config built.
         """
@@ -266,6 +280,13 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             # channels and the new ones start at zero, so the stage starts from the checkpoint's function.
             state[k] = torch.zeros_like(expected[k])
             state[k][:, : loaded[k].shape[1]] = loaded[k]
+        grown = [k for k in mismatched if k not in widened and _only_grew(loaded[k], expected[k])]
+        for k in grown:
+            # More output channels (plan_states' U-Net output, appended last): the trained block is kept and the new
+            # rows keep their initialisation (zeros for the U-Net's output conv, identity for its temporal conv).
+            state[k] = expected[k].clone()
+            state[k][tuple(slice(0, n) for n in loaded[k].shape)] = loaded[k]
+        widened += grown
         fresh = [k for k in mismatched if k not in widened]
         model.load_state_dict(state, strict=False)
         logging.getLogger(__name__).warning(
@@ -377,6 +398,11 @@ def _has_more_input_channels(stored: Tensor, built: Tensor) -> bool:
             and stored.shape[:1] + stored.shape[2:] == built.shape[:1] + built.shape[2:])
 
 
+def _only_grew(stored: Tensor, built: Tensor) -> bool:
+    """Whether a built tensor is a stored one grown in some dimensions (none shrank, the same number of dims)."""
+    return stored.ndim == built.ndim and all(s <= b for s, b in zip(stored.shape, built.shape))
+
+
 def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
     """All the networks of a RoboDreamer policy, from its config."""
     autoencoder = None
@@ -396,6 +422,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         noise_level_conditioning=config.is_super_resolution,
         goal_channels=3 if config.goal_image_channels else 0,  # the sketch enters as 3 channels too (HWC3)
         grounding_channels=config.grounding_channels,
+        state_channels=config.robot_state_feature.shape[0] if config.plan_states else 0,
     )
     text_encoder = make_text_encoder(
         config.text_encoder, config.cond_dim, config.text_encoder_path, config.text_vocab_size, config.text_max_tokens,
@@ -452,4 +479,8 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         image_size=config.image_size,
         instruction_buckets=IDM_INSTRUCTION_BUCKETS if config.idm_instruction else 0,
     )
-    return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride)
+    state_inverse_dynamics = None
+    if config.plan_states:
+        state_inverse_dynamics = StateInverseDynamics(config.robot_state_feature.shape[0], config.action_feature.shape[0],
+                                                      config.frame_stride, config.idm_hidden_dim, config.plan_frames)
+    return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride, state_inverse_dynamics)

@@ -34,19 +34,21 @@ class ExpertLookahead:
         """Advance the expert's phase on the current state (call once per real step; its action is unused)."""
         self.expert.act()
 
-    def plan(self, num_frames: int, frame_stride: int) -> np.ndarray:
-        """The frames at +stride, +2*stride, ... of the expert acting from now: (num_frames, H, W, 3) uint8.
+    def plan(self, num_frames: int, frame_stride: int, with_states: bool = False):
+        """The frames at +stride, +2*stride, ... of the expert acting from now: (num_frames, H, W, 3) uint8, and with
+        ``with_states`` also the robot states there, (num_frames, 4) float32 ``agent_pos`` (TCP xyz, opening).
 
         The episode (simulator, grasp, step count) and the tracked expert are left exactly as they were.
         """
         snap = self.env.snapshot()
         expert = copy.copy(self.expert)  # its fields are scalars and the env; the legs/axes lists are read-only
-        frames = []
+        frames, states = [], []
         try:
             for _ in range(num_frames):
                 for _ in range(frame_stride):
-                    self.env.step(expert.act())  # after the task the expert backs off, as in the demonstrations
+                    obs = self.env.step(expert.act())[0]  # after the task the expert backs off, as in the demonstrations
                 frames.append(self.env.render().copy())
+                states.append(np.asarray(obs["agent_pos"], dtype=np.float32))
         finally:
             self.env.restore(snap)
-        return np.stack(frames)
+        return (np.stack(frames), np.stack(states)) if with_states else np.stack(frames)

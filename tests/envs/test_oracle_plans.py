@@ -53,15 +53,19 @@ def test_oracle_plan_shows_the_frames_the_expert_then_produces():
         before = env.snapshot()
         plan = oracle.plan(num_frames=3, frame_stride=4)
         assert plan.shape == (3, 32, 32, 3) and plan.dtype == np.uint8
+        again, planned_states = oracle.plan(num_frames=3, frame_stride=4, with_states=True)
+        np.testing.assert_array_equal(again, plan)
         np.testing.assert_array_equal(env.snapshot()["physics"], before["physics"])  # the episode is untouched
         np.testing.assert_array_equal(env.render(), obs["pixels"])
         expert = oracle.expert  # now really run the expert from here: its frames are the plan
-        frames = []
+        frames, states = [], []
         for _ in range(3):
             for _ in range(4):
                 obs, *_ = env.step(expert.act())
             frames.append(obs["pixels"])
+            states.append(obs["agent_pos"])
         np.testing.assert_array_equal(plan, np.stack(frames))
+        np.testing.assert_array_equal(planned_states, np.stack(states))  # and its states, the robot's there
         assert np.abs(plan[-1].astype(int) - plan[0].astype(int)).sum() > 0  # the plan shows motion
     finally:
         env.close()

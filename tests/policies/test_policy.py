@@ -678,3 +678,114 @@ def test_grounding_channels_train_and_plan_through_the_policy():
     assert policy.planner.world_model.denoiser.grounding.film.weight.grad is not None
     policy.eval()
     assert policy.select_action(observation()).shape == (2, 4)
+
+
+# ---- plan_states (not in the paper): the world model also plans the robot state; a state IDM reads it ----
+def test_the_unet_gains_state_channels_and_the_training_batch_trains_them():
+    policy = make_policy(plan_states=True, train_parts=("world_model", "state_inverse_dynamics"))
+    unet = policy.planner.world_model.denoiser.unet
+    assert unet.out_conv.spatial.out_channels == 3 + 4  # the frame's channels, then the 4 state maps
+    assert policy.planner.state_inverse_dynamics is not None
+    batch = training_batch(policy)
+    loss, info = policy.forward(batch)
+    assert {"diffusion_loss", "state_loss", "state_idm_loss"} <= set(info) and torch.isfinite(loss)
+    loss.backward()
+    assert policy.planner.state_inverse_dynamics.inp.weight.grad.abs().sum() > 0
+    assert unet.out_conv.spatial.weight.grad[3:].abs().sum() > 0  # the state outputs learn from the state loss
+    assert all(p.grad is None for p in policy.planner.inverse_dynamics.parameters())  # not a train part
+    del batch[OBS_STATE]
+    with pytest.raises(KeyError, match="observation.state"):
+        policy.forward(batch)
+
+
+def test_the_state_maps_carry_the_states_and_the_planned_states_come_back():
+    wm = make_policy(plan_states=True).planner.world_model
+    states = torch.randn(2, 3, 4)  # the current state and two plan frames
+    maps = wm.state_maps(states, 3, 5)
+    assert maps.shape == (2, 4, 3, 5, 5)
+    frames, back = wm.split_states(torch.cat([torch.zeros(2, 3, 2, 5, 5), maps[:, :, 1:]], 1))
+    assert frames.shape == (2, 3, 2, 5, 5)
+    torch.testing.assert_close(back, states[:, 1:])  # (B, T, S), in the normalised units they came in
+    with pytest.raises(ValueError, match=r"states of shape \(B, 3, 4\)"):
+        wm.state_maps(states[:, :2], 3, 5)
+    with pytest.raises(ValueError, match=r"states of shape \(B, 1, 4\)"):  # sampling without the current state
+        wm.sample(torch.zeros(2, 3, 16, 16), ["pick red block"] * 2, [["pick red block"]] * 2, 2, 2, 1.0)
+
+
+def test_a_checkpoint_without_states_widens_into_one_that_plans_the_same_frames(tmp_path):
+    """The new input channels start at zero and the new outputs at zero: the frames' plan is unchanged."""
+    plain = make_policy()
+    plain.save_pretrained(tmp_path)
+    config = RoboDreamerConfig.from_pretrained(tmp_path)
+    config.plan_states, config.train_parts = True, ("world_model", "state_inverse_dynamics")
+    widened = RoboDreamerPolicy.from_pretrained(tmp_path, config=config)
+    plain.eval()
+    frame, state = torch.rand(2, 3, 16, 16) * 2 - 1, torch.randn(2, 4)
+    tasks, comps = ["pick red block"] * 2, [["pick red block"]] * 2
+    noise = torch.randn(2, 3, 2, 16, 16)
+    before = plain.planner.world_model.sample(frame, tasks, comps, 2, 2, 1.0, noise=noise)
+    after, planned = widened.planner.world_model.sample(frame, tasks, comps, 2, 2, 1.0, state=state,
+                                                        noise=torch.cat([noise, torch.randn(2, 4, 2, 16, 16)], 1),
+                                                        return_states=True)
+    torch.testing.assert_close(after, before)
+    assert planned.shape == (2, 2, 4) and torch.isfinite(planned).all()  # (B, T, S): learned in the stage
+
+
+def test_act_from_states_reads_the_planned_state_of_the_tracked_plan_frame(monkeypatch):
+    policy = make_policy(plan_frames=4, frame_stride=3, replan_every=12, track_plan=True, plan_lookahead=1,
+                         plan_states=True, act_from="states")
+    reads = []
+    original = policy.planner.state_inverse_dynamics.forward
+    monkeypatch.setattr(policy.planner.state_inverse_dynamics, "forward",
+                        lambda s, t, g=None: reads.append((s.clone(), t.clone(), g.tolist())) or original(s, t, g))
+    observations = [observation() for _ in range(12)]
+    for obs in observations:
+        assert policy.select_action(obs).shape == (2, 4)
+    planned = policy._tracked_states
+    assert planned.shape == (2, 4, 4) and len(reads) == 4
+    for (state, target, gap), step, frame in zip(reads, (0, 3, 6, 9), (1, 2, 3, 3)):
+        torch.testing.assert_close(state, observations[step][OBS_STATE])  # the real state
+        torch.testing.assert_close(target, planned[:, frame])  # the plan's state lookahead frames on
+    assert [g[0] for *_, g in reads] == [2, 2, 2, 1]
+
+
+def test_the_state_idm_learns_actions_from_state_pairs():
+    """A proportional controller's actions are a function of (state, state g frames on): the MLP can fit it."""
+    torch.manual_seed(0)
+    policy = make_policy(plan_frames=4, frame_stride=3, plan_states=True, idm_goal_gap=2,
+                         train_parts=("state_inverse_dynamics",))
+    planner = policy.planner
+    optim = torch.optim.Adam(planner.state_inverse_dynamics.parameters(), lr=3e-3)
+
+    def batch():
+        # one action per 3-step chunk, moving the state by a tenth of itself per step
+        steps = (torch.rand(16, 4, 4) * 2 - 1).repeat_interleave(3, dim=1)  # (B, K * stride, A)
+        states = torch.cat([torch.zeros(16, 1, 4), 0.1 * steps.cumsum(1)], 1)[:, ::3]  # (B, K+1, S) every 3 steps
+        return states, steps
+
+    first = planner.state_inverse_dynamics_loss(*batch(), None, max_goal_gap=1).item()
+    for _ in range(300):
+        loss = planner.state_inverse_dynamics_loss(*batch(), None, max_goal_gap=1)
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+    assert loss.item() < 0.1 * first
+
+
+def test_plan_states_fields_are_checked():
+    with pytest.raises(ValueError, match="state_inverse_dynamics.*plan_states=true"):
+        make_policy(train_parts=("world_model", "state_inverse_dynamics"))
+    with pytest.raises(ValueError, match="act_from"):
+        make_policy(plan_states=True, act_from="states")  # without track_plan
+    with pytest.raises(ValueError, match="act_from"):
+        make_policy(act_from="pixels")
+    with pytest.raises(ValueError, match="plan_states supports neither"):
+        make_policy(plan_states=True, goal_modalities=("goal_image",), goal_image_channels=True)
+
+
+def test_plan_samples_keep_the_medoids_states():
+    policy = make_policy(plan_states=True, plan_samples=3)
+    frame = prepare_frames(observation()[CAMERA], 16)
+    actions, video, states = policy.planner.plan(frame, torch.randn(2, 4), ["pick red block"] * 2,
+                                                 [["pick red block"]] * 2, 3, 2, 2, 1.0, samples=3, return_states=True)
+    assert video.shape == (2, 3, 2, 16, 16) and states.shape == (2, 2, 4) and actions.shape == (2, 3, 4)
