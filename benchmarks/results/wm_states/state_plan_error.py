@@ -7,7 +7,10 @@ finger opening; `RoboDreamerPolicy._tracked_states`, unnormalised with the check
 with the expert's states at the same plan frames (`ExpertLookahead.plan(with_states=True)`). Per verb the report gives
 the median TCP error (cm) over plan frames 1-8, and frame by frame, the same for a plan that keeps the current state
 ("still": the reference a planned path must beat), and the median opening error.
+Environment: SAMPLE_WITH_EMA=0 samples with the raw weights instead of the EMA ones (the checkpoint's
+``sample_with_ema``); the EMA lags a stage's first few hundred steps.
 """
+import os
 import json
 import sys
 from collections import defaultdict
@@ -36,6 +39,8 @@ def state_statistics(pre) -> tuple[np.ndarray, np.ndarray]:
 def main() -> None:
     out, seeds, checkpoints = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
     policies = {ck: load_policy(ck) for ck in checkpoints}
+    for policy, _ in policies.values():
+        policy.config.sample_with_ema = os.environ.get("SAMPLE_WITH_EMA", "1") == "1"
     for ck, (policy, _) in policies.items():
         if not policy.config.plan_states:
             raise SystemExit(f"{ck}: not a state-planning checkpoint (plan_states=false)")
@@ -66,7 +71,7 @@ def main() -> None:
             row["opening"] += np.abs(planned[:, 3] - expert[:, 3]).tolist()
             for t, e in enumerate(tcp):
                 row["per_frame"][t].append(float(e))
-    report = {"command": "python " + " ".join(sys.argv), "episodes": len(episodes), "seeds": seeds, "rows": {}}
+    report = {"command": "python " + " ".join(sys.argv), "sample_with_ema": os.environ.get("SAMPLE_WITH_EMA", "1") == "1", "episodes": len(episodes), "seeds": seeds, "rows": {}}
     for name, by_verb in rows.items():
         report["rows"][name] = {verb: {"tcp_cm_median": round(float(np.median(r["tcp_cm"])), 2),
                                        "opening_median": round(float(np.median(r["opening"])), 3),
