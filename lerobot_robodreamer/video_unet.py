@@ -281,8 +281,9 @@ class VideoUNet(nn.Module):
                 )
             inputs.append(extra_video)
         # per-condition images aligned with the frame (None = zeros: a condition without one), on every frame
-        for name, value, channels in (("goal_image", goal_image, self.cfg.goal_channels),
-                                      ("grounding", grounding, self.cfg.grounding_channels)):
+        # grounding before goal: a grounding checkpoint then widens into one with goal channels by appending inputs
+        for name, value, channels in (("grounding", grounding, self.cfg.grounding_channels),
+                                      ("goal_image", goal_image, self.cfg.goal_channels)):
             if not channels:
                 continue
             if value is None:

@@ -193,8 +193,8 @@ class VideoWorldModel(nn.Module):
                                             grounding)
         self.ema = ExponentialMovingAverage(self.denoiser, ema_decay)
         if autoencoder is not None:
-            if self.is_super_resolution or self.goal_channels:
-                raise ValueError("A latent world model (autoencoder) supports neither cascade stages nor goal channels.")
+            if self.is_super_resolution:
+                raise ValueError("A latent world model (autoencoder) does not support cascade stages.")
             if unet_config.in_channels != autoencoder.vae.config.latent_channels:
                 raise ValueError(f"The U-Net's in_channels ({unet_config.in_channels}) must be the autoencoder's latent "
                                  f"channels ({autoencoder.vae.config.latent_channels}).")
@@ -287,7 +287,9 @@ class VideoWorldModel(nn.Module):
     def goal_channel_inputs(self, condition_lists: list[list[Condition]], goals: dict[str, Tensor] | None,
                             like: Tensor) -> Tensor | None:
         """With goal channels: per condition slot, its goal image ``(B, S, C_g, H, W)`` (zeros for the null and
-        language slots, and for padding); None without goal channels. like: a frame ``(B, C, H, W)``."""
+        language slots, and for padding); None without goal channels. like: a frame ``(B, C, H, W)`` of what the
+        U-Net diffuses: a latent model's goal images are area-averaged down to its latent grid (not in the paper;
+        the goal stays in pixel colours, which says where each block ends)."""
         if not self.goal_channels:
             return None
         slots = max(len(row) for row in condition_lists)
@@ -295,7 +297,10 @@ class VideoWorldModel(nn.Module):
         for b, row in enumerate(condition_lists):
             for k, c in enumerate(row):
                 if isinstance(c, GoalRef):
-                    out[b, k] = goals[c.modality][c.row]
+                    goal = goals[c.modality][c.row]
+                    if goal.shape[-2:] != like.shape[-2:]:
+                        goal = F.interpolate(goal[None], size=like.shape[-2:], mode="area")[0]
+                    out[b, k] = goal
         return out
 
     @property

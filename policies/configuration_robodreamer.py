@@ -390,8 +390,8 @@ class RoboDreamerConfig(PreTrainedConfig):
             )
         if self.autoencoder_latent_channels < 1:
             raise ValueError(f"autoencoder_latent_channels must be >= 1. Got {self.autoencoder_latent_channels}.")
-        if self.goal_image_channels or self.cascade_resolutions:
-            raise ValueError("latent_world_model=true supports neither goal_image_channels nor cascade_resolutions.")
+        if self.cascade_resolutions:
+            raise ValueError("latent_world_model=true does not support cascade_resolutions.")
 
     def _validate_paper_extensions(self) -> None:
         self.goal_modalities = _str_tuple(self.goal_modalities)

@@ -9,9 +9,10 @@ import torch
 
 from lerobot_robodreamer.autoencoder_training import main as train_autoencoder
 from lerobot_robodreamer.frame_autoencoder import LATENT_STATS_FILE, FrameAutoencoder
+from lerobot_robodreamer.image_conditioning import make_goal_encoder
 from lerobot_robodreamer.text_encoding import HashedWordTextEncoder
 from lerobot_robodreamer.video_unet import VideoUNetConfig
-from lerobot_robodreamer.world_model import VideoWorldModel
+from lerobot_robodreamer.world_model import GoalRef, VideoWorldModel
 
 CHANNELS = (8, 16)  # 32 px -> 16 x 16 latents: small and fast
 
@@ -103,6 +104,29 @@ def test_a_latent_world_model_trains_the_unet_only_and_plans_in_frames(autoencod
     noise = torch.randn(wm.diffused_shape(future.shape))
     err = wm.denoising_error(future, first, [["pick red block"]] * 2, noise, torch.tensor([5, 100]))
     assert err.shape == (2,) and torch.isfinite(err).all()
+
+
+def test_a_latent_world_models_goal_channels_read_the_goal_image_averaged_to_the_latent_grid(autoencoder_dir, monkeypatch):
+    torch.manual_seed(0)
+    unet = VideoUNetConfig(in_channels=4, channels=(8, 16), attention_levels=(False, True), cond_dim=16, norm_groups=4,
+                           goal_channels=3)
+    wm = VideoWorldModel(unet, HashedWordTextEncoder(16, vocab_size=256, max_tokens=8),
+                         goal_encoder=make_goal_encoder("conv", ("goal_image",), 16, 32, channels=(8, 16)),
+                         goal_modalities=("goal_image",), autoencoder=FrameAutoencoder(CHANNELS, 4, 32, str(autoencoder_dir)))
+    seen = []
+    forward = wm.denoiser.unet.forward
+    monkeypatch.setattr(wm.denoiser.unet, "forward", lambda *a, **k: (seen.append(k.get("goal_image")), forward(*a, **k))[1])
+    first, future = torch.rand(2, 3, 32, 32) * 2 - 1, torch.rand(2, 3, 3, 32, 32) * 2 - 1
+    goal = torch.rand(2, 3, 32, 32) * 2 - 1
+    loss, _ = wm.loss(future, first, ["pick red block"] * 2, [["pick red block"]] * 2, goals={"goal_image": goal},
+                      chosen=[["pick red block", GoalRef("goal_image", 0)], [GoalRef("goal_image", 1)]])
+    assert torch.isfinite(loss)
+    images = seen[0]  # (M, 3, 16, 16): the flat rows of the chosen conditions, zeros for the language row
+    assert images.shape == (3, 3, 16, 16) and images[0].abs().sum() == 0
+    torch.testing.assert_close(images[2], torch.nn.functional.avg_pool2d(goal[1:2], 2)[0])  # 2 x 2 cells, averaged
+    plan = wm.sample(first, ["pick red block"] * 2, [["pick red block"]] * 2, num_frames=3, num_inference_steps=2,
+                     guidance_scale=2.0, goals={"goal_image": goal})
+    assert plan.shape == (2, 3, 3, 32, 32)
 
 
 def test_latent_channels_must_match_the_unet(autoencoder_dir):
