@@ -12,7 +12,8 @@ import torch
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
-ALL_SHIPPED = [SHIPPED, REPO / "checkpoints" / "monolithic_tabletop_cpu"]  # the composed model and its baseline
+GOAL = REPO / "checkpoints" / "robodreamer_goal_tabletop_cpu"  # the goal rows: trained with goal image and sketch too
+ALL_SHIPPED = [SHIPPED, REPO / "checkpoints" / "monolithic_tabletop_cpu", GOAL]  # the composed model and its baseline
 IMAGE_BC = REPO / "checkpoints" / "image_bc_tabletop_cpu"  # the paper's Image-BC row, at an equal wall-clock budget
 
 
@@ -60,6 +61,35 @@ def test_the_shipped_checkpoint_loads_strictly_and_plans_on_the_tabletop(ckpt):
     assert torch.isfinite(actions[0]).all() and torch.equal(actions[0], actions[1])
     obs, *_ = env.step(np.clip(actions[0][0].numpy(), -1, 1))
     env.close()
+
+
+def test_the_goal_checkpoints_plan_follows_the_goal_image_it_is_given():
+    """The goal rows' checkpoint composes a goal image from the env (`--env.goal_image=true`) with the language."""
+    import lerobot_policy_robodreamer  # noqa: F401
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    policy = RoboDreamerPolicy.from_pretrained(GOAL, strict=True).eval()
+    assert set(policy.config.goal_modalities) == {"goal_image", "goal_sketch"} and policy.config.goal_image_channels
+    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(GOAL))
+    cfg = policy.config
+    cfg.save_predicted_video, cfg.plan_with = True, ("language", "goal_image")
+    text = "move red block near yellow block"
+    env = RoboDreamerTabletopEnv(task=text, image_size=cfg.image_features[cfg.camera_key].shape[-1])
+    obs, _ = env.reset(seed=0)
+    goal = env.render_goal()
+    env.close()
+    plans = []
+    for image in (goal, obs["pixels"]):  # the episode's goal, then a "goal" that is the current frame
+        batch = {cfg.camera_key: torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255,
+                 "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text,
+                 "observation.images.goal_image": torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).float() / 255}
+        policy.reset()
+        policy.select_action(pre(batch), generator=torch.Generator().manual_seed(0))
+        plans.append(policy.last_predicted_latents.clone())
+    assert not torch.allclose(plans[0], plans[1], atol=1e-3)  # the same noise: only the goal image differs
 
 
 def test_the_shipped_image_bc_checkpoint_loads_strictly_and_acts_on_the_tabletop():
