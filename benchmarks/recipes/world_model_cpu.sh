@@ -31,6 +31,26 @@ export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_TH
 export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
 mkdir -p "$OUT"
 bash benchmarks/recipes/demos_cpu.sh "$DATA"
+# Step 4 gives the checkpoints FROM's state statistics back. A stage whose new parts read the normalised state
+# (--policy.plan_states=true) must then train with the same ones, or they learn in other units (session 24).
+if [[ " ${*:6} " == *"plan_states=true"* ]]; then
+  $BIN/python - "$DATA" "$FROM" <<'PY'
+import glob, json, sys
+import torch
+from safetensors.torch import load_file
+data, start = sys.argv[1:]
+stats = json.load(open(f"{data}/meta/stats.json"))["observation.state"]
+files = glob.glob(f"{start}/policy_preprocessor_step_*_normalizer_processor.safetensors")
+if not files:
+    sys.exit(f"FROM={start!r} has no normaliser (policy_preprocessor_step_*_normalizer_processor.safetensors)")
+saved = load_file(files[0])
+for key in ("mean", "std"):
+    if not torch.allclose(torch.tensor(stats[key], dtype=torch.float32), saved[f"observation.state.{key}"], rtol=1e-4, atol=1e-6):
+        sys.exit(f"--policy.plan_states=true: DATA={data!r} has other observation.state statistics ({key} {stats[key]}) than "
+                 f"FROM={start!r} ({saved[f'observation.state.{key}'].tolist()}), whose normaliser the checkpoints keep. "
+                 "Train on the demonstrations FROM's statistics came from (for the shipped checkpoints: outputs/idm/data).")
+PY
+fi
 if [ ! -f "$AE/latent_stats.json" ]; then
   $BIN/robodreamer-train-autoencoder --dataset.root "$DATA" --output "$AE" --image-size 32 --channels 32,64,64 \
     --latent-channels 4 --steps 1200 --batch-size 32 --frames 20000 --seed 0 2>&1 | tee "$OUT/autoencoder.log"
