@@ -159,10 +159,9 @@ class RoboDreamerPlanner(nn.Module):
     def plan(self, frame: Tensor, state: Tensor, instructions: list[str], components: list[list[str]],
              num_actions: int, num_frames: int, num_inference_steps: int, guidance_scale: float,
              generator: torch.Generator | None = None, noise: Tensor | None = None, use_ema: bool = True,
-             batched: bool = True, samples: int = 1, return_states: bool = False,
-             **condition_kwargs) -> tuple[Tensor, ...]:
-        """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W)
-        [, planned states (B, T, S) with ``return_states``, for a world model that plans them].
+             batched: bool = True, samples: int = 1, **condition_kwargs) -> tuple[Tensor, Tensor, Tensor | None]:
+        """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W), and
+        the planned states (B, T, S) of a world model that plans them (None otherwise).
 
         condition_kwargs: ``goals`` / ``use_language`` of `VideoWorldModel.sample` (multimodal components).
         samples > 1: imagine that many plans per row in one batch and keep each row's `medoid_plan`.
@@ -199,9 +198,4 @@ class RoboDreamerPlanner(nn.Module):
                                             batched=batched, **condition_kwargs)
             if plans_states:
                 video, planned_states = video
-        actions = self.actions_from_plan(frame, video, state, num_actions, instructions)
-        if return_states:
-            if planned_states is None:
-                raise ValueError("return_states needs a world model that plans states (plan_states=true).")
-            return actions, video, planned_states
-        return actions, video
+        return self.actions_from_plan(frame, video, state, num_actions, instructions), video, planned_states

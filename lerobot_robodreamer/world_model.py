@@ -429,11 +429,9 @@ class VideoWorldModel(nn.Module):
         target = training_target(self.scheduler, x0, noise, t)
         squared = (averaged - target).pow(2)
         if self.motion_loss_weight:  # the frames' change decides where to weigh; the state maps keep weight 1
-            frames_future, frames_first = future[:, : future.shape[1] - self.state_channels], first_frame[:, : first_frame.shape[1] - self.state_channels]
-            weights = motion_weights(frames_future, frames_first, self.motion_loss_weight)  # (B, 1, T, h, w)
-            if self.state_channels:
-                weights = torch.cat([weights.expand_as(frames_future), torch.ones_like(future[:, frames_future.shape[1]:])], 1)
-            squared = squared * weights
+            c = future.shape[1] - self.state_channels
+            weights = motion_weights(future[:, :c], first_frame[:, :c], self.motion_loss_weight)  # (B, 1, T, h, w)
+            squared = torch.cat([squared[:, :c] * weights, squared[:, c:]], 1)
         per_sample = squared.flatten(1).mean(1)
         weight = min_snr_weight(self.scheduler, t, self.min_snr_gamma)
         loss = (weight * per_sample).mean()
@@ -594,14 +592,14 @@ class VideoWorldModel(nn.Module):
             maps = self.grounding_inputs(maps, conditions)
         slot_inputs = {name: v for name, v in (("goal_image", goal_image), ("grounding", maps)) if v is not None}
         sampler = VideoSampler(self.scheduler, num_inference_steps, guidance_scale)
+        shape = (first_frame.shape[0], c, num_frames, h, w)
         if self.state_channels:  # the state maps' initial noise is constant per frame, as in training
-            shape = (first_frame.shape[0], c, num_frames, h, w)
             noise = noise if noise is not None else torch.randn(shape, generator=generator, device=first_frame.device)
             noise = self.constant_state_noise(noise)
         x0 = sampler.sample(
             self._ema_unet if use_ema else self.denoiser.unet,
             first_frame, tokens, token_mask, component_mask,
-            shape=(first_frame.shape[0], c, num_frames, h, w), generator=generator, noise=noise, batched=batched,
+            shape=shape, generator=generator, noise=noise, batched=batched,
             context=context, slot_inputs=slot_inputs or None,
         )
         plan, states = self.split_states(self.from_target(x0, first_frame, low_res))

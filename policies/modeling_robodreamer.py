@@ -70,7 +70,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
     # ---- LeRobot contract -------------------------------------------------------------------------------
     def get_optim_params(self) -> list[torch.nn.Parameter]:
         """The parameters of the networks in `train_parts` (all of them by default)."""
-        parts = [getattr(self.planner, part) for part in self.config.train_parts]  # plan_states builds the state IDM
+        parts = [getattr(self.planner, part) for part in self.config.train_parts]
         return [p for part in parts for p in part.parameters() if p.requires_grad]
 
     def reset(self) -> None:
@@ -149,11 +149,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             noise = self._episode_plan_noise(frame, generator)
         sampling = dict(generator=generator, use_ema=cfg.sample_with_ema, batched=cfg.batched_guidance)
         num_actions = 0 if cfg.track_plan else cfg.replan_every  # track_plan reads the plan itself, below
-        actions, video, *planned_states = self.planner.plan(
+        actions, video, planned_states = self.planner.plan(
             frame, state, tasks, components,
             num_actions=num_actions, num_frames=cfg.plan_frames,
             num_inference_steps=cfg.num_inference_steps, guidance_scale=cfg.guidance_scale,
-            noise=noise, samples=cfg.plan_samples, return_states=cfg.plan_states, **sampling, **self._plan_conditions(batch),
+            noise=noise, samples=cfg.plan_samples, **sampling, **self._plan_conditions(batch),
         )
         actions_video = video  # the plan the actions are read from (the base stage's or the cascade's last)
         for stage in self.super_resolution_stages():  # the cascade: refine the plan stage by stage
@@ -167,7 +167,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 actions_video = video
         if cfg.track_plan:  # the first actions, like the later ones, from the real frame and the plan's next frame
             self._tracked_plan, self._tracked_steps = actions_video, 0
-            self._tracked_states = planned_states[0] if planned_states else None
+            self._tracked_states = planned_states
             actions = self._follow_tracked_plan(batch)
         if cfg.save_predicted_video:
             self.last_predicted_latents = video  # (B, C, T, H, W); lerobot-eval concatenates on dim 2

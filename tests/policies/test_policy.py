@@ -787,5 +787,5 @@ def test_plan_samples_keep_the_medoids_states():
     policy = make_policy(plan_states=True, plan_samples=3)
     frame = prepare_frames(observation()[CAMERA], 16)
     actions, video, states = policy.planner.plan(frame, torch.randn(2, 4), ["pick red block"] * 2,
-                                                 [["pick red block"]] * 2, 3, 2, 2, 1.0, samples=3, return_states=True)
+                                                 [["pick red block"]] * 2, 3, 2, 2, 1.0, samples=3)
     assert video.shape == (2, 3, 2, 16, 16) and states.shape == (2, 2, 4) and actions.shape == (2, 3, 4)
