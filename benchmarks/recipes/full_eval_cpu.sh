@@ -6,7 +6,8 @@
 #   FLAGS: more lerobot-eval flags, e.g. --policy.replan_every=8 (a sweep); RESULTS: the report's folder (default
 #   benchmarks/results, whose full_eval_*.json are the README table's rows); SETS: the sets (default
 #   "test_unseen test_seen"; a screen may take test_unseen alone); SEED: the first episode seed (default 1000; another
-#   one is a second evaluation of the same checkpoint, on other episodes).
+#   one is a second evaluation of the same checkpoint, on other episodes); BIN (default .venv/bin); DEVICE (default
+#   cpu: the policy's device); MAX_TASKS (the first N instructions of each set only: a smoke test, not a result).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 CKPT=${1:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
@@ -15,18 +16,19 @@ EPISODES=${3:-3}
 RESULTS=${RESULTS:-benchmarks/results}
 SETS=${SETS:-test_unseen test_seen}
 SEED=${SEED:-1000}
-BIN=.venv/bin
+BIN=${BIN:-.venv/bin}
+DEVICE=${DEVICE:-cpu}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 mkdir -p outputs/full_eval
 for SET in $SETS; do
-  TASKS=$($BIN/python -c "from lerobot_robodreamer.envs.split import load_split; print(','.join(load_split()['$SET']))")
+  TASKS=$($BIN/python -c "from lerobot_robodreamer.envs.split import load_split; print(','.join(load_split()['$SET'][:${MAX_TASKS:-None}]))")
   rm -rf "outputs/full_eval/${NAME}_$SET"
-  $BIN/lerobot-eval --policy.path="$CKPT" --policy.device=cpu --env.type=robodreamer_tabletop --env.task="$TASKS" \
+  $BIN/lerobot-eval --policy.path="$CKPT" --policy.device="$DEVICE" --env.type=robodreamer_tabletop --env.task="$TASKS" \
     --eval.n_episodes="$EPISODES" --eval.batch_size=1 --eval.use_async_envs=false --seed="$SEED" \
     --env.reward_type=progress --output_dir="outputs/full_eval/${NAME}_$SET" "${@:4}" > "outputs/full_eval/${NAME}_$SET.log" 2>&1
 done
-$BIN/python - "$CKPT" "$NAME" "$EPISODES" "$RESULTS" "$SETS" "$SEED" "${@:4}" <<'PY'
-import importlib.util, json, sys
+DEVICE="$DEVICE" MAX_TASKS="${MAX_TASKS:-}" $BIN/python - "$CKPT" "$NAME" "$EPISODES" "$RESULTS" "$SETS" "$SEED" "${@:4}" <<'PY'
+import importlib.util, json, os, sys
 from pathlib import Path
 ckpt, name, episodes, results_dir, sets, seed, flags = (sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4],
                                                         sys.argv[5].split(), int(sys.argv[6]), sys.argv[7:])
@@ -36,6 +38,7 @@ spec.loader.exec_module(results)
 env = [f"RESULTS={results_dir}"] if results_dir != "benchmarks/results" else []
 env += [f"SETS='{' '.join(sets)}'"] if sets != ["test_unseen", "test_seen"] else []
 env += [f"SEED={seed}"] if seed != 1000 else []
+env += [f"{k}={os.environ[k]}" for k in ("DEVICE", "MAX_TASKS") if os.environ[k] not in ("", "cpu")]
 report = {"command": " ".join([*env,
                                 "bash benchmarks/recipes/full_eval_cpu.sh", ckpt, name, str(episodes), *flags]), "checkpoint": ckpt,
           "episodes_per_instruction": episodes, "seed": seed}

@@ -15,7 +15,9 @@
 #   default checkpoints/robodreamer_tabletop_cpu; its world model is kept where the shapes fit, so starting from the
 #   shipped latent model continues it). The shipped world models started from the pixel checkpoint of commit
 #   940ee86: `git archive 940ee86 checkpoints/robodreamer_tabletop_cpu | tar -x -C outputs/pixel_start`, then
-#   FROM=outputs/pixel_start/checkpoints/robodreamer_tabletop_cpu.
+#   FROM=outputs/pixel_start/checkpoints/robodreamer_tabletop_cpu. BIN (default .venv/bin): where python and the
+#   console scripts are. TRAIN_TIMEOUT (seconds, default none): stop lerobot-train then and keep the checkpoints saved
+#   so far (an equal wall-clock budget, benchmarks/recipes/gpu/run_h100.sh).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT=${1:?usage: world_model_cpu.sh OUT STEPS [COMPOSITION] [SEED] [SAVE]}
@@ -26,7 +28,7 @@ SAVE=${5:-$STEPS}
 DATA=${DATA:-outputs/idm/data}
 AE=${AE:-outputs/latent/ae}
 FROM=${FROM:-checkpoints/robodreamer_tabletop_cpu}
-BIN=.venv/bin
+BIN=${BIN:-.venv/bin}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 export MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736
 mkdir -p "$OUT"
@@ -55,7 +57,7 @@ if [ ! -f "$AE/latent_stats.json" ]; then
   $BIN/robodreamer-train-autoencoder --dataset.root "$DATA" --output "$AE" --image-size 32 --channels 32,64,64 \
     --latent-channels 4 --steps 1200 --batch-size 32 --frames 20000 --seed 0 2>&1 | tee "$OUT/autoencoder.log"
 fi
-$BIN/lerobot-train --policy.path="$FROM" --policy.train_parts=[world_model] \
+{ ${TRAIN_TIMEOUT:+timeout "$TRAIN_TIMEOUT"} $BIN/lerobot-train --policy.path="$FROM" --policy.train_parts=[world_model] \
   --policy.latent_world_model=true --policy.autoencoder_path="$AE" --policy.autoencoder_channels=[32,64,64] \
   --policy.autoencoder_latent_channels=4 --policy.unet_channels=[32,64] --policy.attention_levels=[false,true] \
   --policy.plan_frames=8 --policy.frame_stride=4 --policy.replan_every=4 \
@@ -63,7 +65,7 @@ $BIN/lerobot-train --policy.path="$FROM" --policy.train_parts=[world_model] \
   --policy.scheduler_warmup_steps=100 \
   --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$DATA" --dataset.video_backend=pyav \
   --policy.device=cpu --num_workers=1 --log_freq=50 --wandb.enable=false --policy.push_to_hub=false \
-  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" "${@:6}" 2>&1 | tee "$OUT/train.log"
+  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" "${@:6}" || [ $? = 124 ]; } 2>&1 | tee "$OUT/train.log"
 # A world-model-only stage keeps FROM's inverse dynamics, so its checkpoints keep FROM's action and state statistics:
 # lerobot-train recomputed them from DATA, and on other demonstrations than the IDM's (the detour stage) the IDM's
 # actions would be unnormalized with statistics it was not trained with (docs/results.md, session 19).
