@@ -12,9 +12,16 @@
 #   the three-stage world models and the goal-gap IDM at this point) starts from the shipped checkpoints as they are.
 #   Then the README table:
 #   bash benchmarks/recipes/full_eval_cpu.sh checkpoints/robodreamer_tabletop_cpu robodreamer_tabletop_cpu 3 (and monolithic).
+# Environment: SEED (default 0, the shipped stage): another training seed of the same stage, trained into
+#   outputs/wm_push_motion10_sSEED (and _m_sSEED) and not shipped (benchmarks/results/seed_stage4/run.sh); METHODS (default "composed monolithic") trains only
+#   the ones named, each on its core; SHIP=0 skips the shipping (the default for SEED != 0).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 BIN=.venv/bin
+SEED=${SEED:-0}
+METHODS=${METHODS:-composed monolithic}
+SFX=""; [ "$SEED" = 0 ] || SFX=_s$SEED
+SHIP=${SHIP:-$([ "$SEED" = 0 ] && echo 1 || echo 0)}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 DEMOS="--no-video --image-size 64 --perturb-steps 8 --perturb-fraction 0.5 --detour-steps 12 --detour-fraction 0.5"
 PUSHES=$($BIN/python -c "from lerobot_robodreamer.envs.split import split_instructions as s; print(','.join(i.text for i in s('train') if i.verb == 'push'))")
@@ -46,10 +53,16 @@ PY
 start robodreamer_tabletop_cpu outputs/wm_start wm_detour_c
 start monolithic_tabletop_cpu outputs/mono_start wm_detour_m
 F="--policy.grounding_channels=4 --policy.grounding_target=roles --policy.grounding_teacher_forcing=0.5 --policy.motion_loss_weight=10.0"
-FROM=outputs/wm_start DATA=outputs/detour_push/data taskset -c 0 bash benchmarks/recipes/world_model_cpu.sh \
-  outputs/wm_push_motion10 700 compositional 0 700 $F --policy.grounding_shared=true &
-FROM=outputs/mono_start DATA=outputs/detour_push/data taskset -c 1 bash benchmarks/recipes/world_model_cpu.sh \
-  outputs/wm_push_motion10_m 700 monolithic 0 700 $F; wait
+if [[ " $METHODS " == *" composed "* ]]; then
+  FROM=outputs/wm_start DATA=outputs/detour_push/data taskset -c 0 bash benchmarks/recipes/world_model_cpu.sh \
+    "outputs/wm_push_motion10$SFX" 700 compositional "$SEED" 700 $F --policy.grounding_shared=true &
+fi
+if [[ " $METHODS " == *" monolithic "* ]]; then
+  FROM=outputs/mono_start DATA=outputs/detour_push/data taskset -c 1 bash benchmarks/recipes/world_model_cpu.sh \
+    "outputs/wm_push_motion10_m$SFX" 700 monolithic "$SEED" 700 $F &
+fi
+wait
+[ "$SHIP" = 1 ] || exit 0
 ORACLE=0 REPLAN=32 LOG_FROM=outputs/wm_start/log_from.txt bash benchmarks/recipes/world_model_cpu_ship.sh outputs/wm_push_motion10 keep
 ORACLE=0 REPLAN=32 LOG_FROM=outputs/mono_start/log_from.txt bash benchmarks/recipes/world_model_cpu_ship.sh \
   outputs/wm_push_motion10_m keep monolithic_tabletop_cpu
