@@ -85,7 +85,8 @@ def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator, aut
     return TF.gaussian_blur(frames, [size, size], [amount, amount]).transpose(0, 1)[None]
 
 
-def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int, degrade: str | None = None) -> dict:
+def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int, degrade: str | None = None,
+                open_gripper: bool = False) -> dict:
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
 
@@ -115,6 +116,8 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
                 batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
                 action = post(policy.select_action(batch, generator=generator))
                 action = np.asarray(action.detach().cpu().numpy(), dtype=np.float32).reshape(-1)
+                if open_gripper:  # --open-gripper-verbs: the gripper command held open (<= 0), the arm as learned
+                    action[-1] = -1.0
                 oracle.track()  # the expert's phase follows the real episode, whatever acted
             obs, reward, terminated, truncated, info = env.step(action)
             best = max(best, float(reward))
@@ -196,6 +199,8 @@ def main() -> None:
                     help="follow each plan with the inverse dynamics on the real current frame (policy.track_plan)")
     ap.add_argument("--plan-lookahead", type=int, default=None,
                     help="with --track-plan: read the plan frame this many frames beyond the next (policy.plan_lookahead)")
+    ap.add_argument("--open-gripper-verbs", nargs="*", default=[], metavar="VERB",
+                    help="a diagnostic: instructions with these verbs (e.g. push) keep the gripper open, whatever the IDM says")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
 
@@ -232,7 +237,9 @@ def main() -> None:
               "recipe": args.recipe, "episodes_per_instruction": n, "seed": seed, "instructions": sets,
               "command": " ".join(["python", *sys.argv]), "guidance_scale": policy.config.guidance_scale,
               "num_inference_steps": policy.config.num_inference_steps, "replan_every": policy.config.replan_every,
-              "track_plan": policy.config.track_plan, "plan_lookahead": policy.config.plan_lookahead, "plans": {}}
+              "track_plan": policy.config.track_plan, "plan_lookahead": policy.config.plan_lookahead,
+              "open_gripper_verbs": args.open_gripper_verbs, "plans": {}}
+    open_verbs = set(args.open_gripper_verbs)
     for spec in args.degrade:
         parse_degrade(spec)  # a malformed spec fails before any episode
     runs = [(plans, None) for plans in args.plans] + [("oracle", spec) for spec in args.degrade]
@@ -240,7 +247,8 @@ def main() -> None:
         per_set = {}
         for split, texts in sets.items():
             start = time.time()
-            episodes = [run_episode(policy, pre, post, text, seed + k, plans, image_size, spec) for text in texts for k in range(n)]
+            episodes = [run_episode(policy, pre, post, text, seed + k, plans, image_size, spec,
+                                    open_gripper=text.split()[0] in open_verbs) for text in texts for k in range(n)]
             wins = sum(ep["success"] for ep in episodes)
             per_set[split] = {"success": tr.rate(wins, len(episodes)),
                               "progress": tr.mean_ci([ep["best_progress"] for ep in episodes]),
