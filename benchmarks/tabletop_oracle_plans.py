@@ -239,7 +239,13 @@ def main() -> None:
               "num_inference_steps": policy.config.num_inference_steps, "replan_every": policy.config.replan_every,
               "track_plan": policy.config.track_plan, "plan_lookahead": policy.config.plan_lookahead,
               "open_gripper_verbs": args.open_gripper_verbs, "plans": {}}
+    from lerobot_robodreamer.envs.split import resolve_task
+
+    verb = {text: resolve_task(text)[0].verb for texts in sets.values() for text in texts}
     open_verbs = set(args.open_gripper_verbs)
+    if open_verbs - set(verb.values()):
+        raise ValueError(f"--open-gripper-verbs {sorted(open_verbs - set(verb.values()))}: no instruction here has "
+                         f"that verb; the instructions' verbs are {sorted(set(verb.values()))}.")
     for spec in args.degrade:
         parse_degrade(spec)  # a malformed spec fails before any episode
     runs = [(plans, None) for plans in args.plans] + [("oracle", spec) for spec in args.degrade]
@@ -248,7 +254,7 @@ def main() -> None:
         for split, texts in sets.items():
             start = time.time()
             episodes = [run_episode(policy, pre, post, text, seed + k, plans, image_size, spec,
-                                    open_gripper=text.split()[0] in open_verbs) for text in texts for k in range(n)]
+                                    open_gripper=verb[text] in open_verbs) for text in texts for k in range(n)]
             wins = sum(ep["success"] for ep in episodes)
             per_set[split] = {"success": tr.rate(wins, len(episodes)),
                               "progress": tr.mean_ci([ep["best_progress"] for ep in episodes]),

@@ -15,19 +15,21 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
 NAME=robodreamer_goal_tabletop_cpu
 if [ "${STAGE:-1}" = 1 ]; then
   for need in outputs/wm_start/model.safetensors outputs/detour_push/data/meta/info.json; do
     [ -e "$need" ] || { echo "missing $need: run bash benchmarks/recipes/world_model_push_stage_cpu.sh first" >&2; exit 1; }
   done
-  F="--policy.grounding_channels=4 --policy.grounding_target=roles --policy.grounding_teacher_forcing=0.5 --policy.motion_loss_weight=10.0"
+  F=$STAGE4_FLAGS
   # shellcheck disable=SC2086  # F is a list of flags
   FROM=outputs/wm_start DATA=outputs/detour_push/data taskset -c 0 bash benchmarks/recipes/world_model_cpu.sh \
     outputs/wm_goal 530 compositional 0 530 $F --policy.grounding_shared=true "--policy.goal_modalities=[goal_image,goal_sketch]" \
     --policy.goal_image_channels=true "--policy.plan_with=[language,goal_image,goal_sketch]"
   ORACLE=0 REPLAN=32 LOG_FROM=outputs/wm_start/log_from.txt bash benchmarks/recipes/world_model_cpu_ship.sh outputs/wm_goal keep $NAME
 fi
-L="--policy.track_plan=true --policy.replan_every=32 --policy.plan_lookahead=7"
+L=$SHIPPED_LOOP
 GOAL=(--env.goal_image=true '--rename_map={"observation.images.image": "observation.image"}')
 # shellcheck disable=SC2086  # L is a list of flags
 { RESULTS=benchmarks/results/wm_goal taskset -c 0 bash benchmarks/recipes/full_eval_cpu.sh checkpoints/$NAME goal_stage_goal_image 3 \

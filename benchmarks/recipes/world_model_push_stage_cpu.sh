@@ -23,8 +23,10 @@ METHODS=${METHODS:-composed monolithic}
 SFX=""; [ "$SEED" = 0 ] || SFX=_s$SEED
 SHIP=${SHIP:-$([ "$SEED" = 0 ] && echo 1 || echo 0)}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
-DEMOS="--no-video --image-size 64 --perturb-steps 8 --perturb-fraction 0.5 --detour-steps 12 --detour-fraction 0.5"
-PUSHES=$($BIN/python -c "from lerobot_robodreamer.envs.split import split_instructions as s; print(','.join(i.text for i in s('train') if i.verb == 'push'))")
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
+DEMOS=$STAGE4_DEMOS
+PUSHES=$(stage4_pushes)
 # shellcheck disable=SC2086  # DEMOS is a list of flags
 { [ -f outputs/detour/data/meta/info.json ] || taskset -c 0 $BIN/robodreamer-make-demos --split train --episodes 1000 --seed 1 $DEMOS --output outputs/detour/data; } &
 # shellcheck disable=SC2086
@@ -52,7 +54,7 @@ PY
 }
 start robodreamer_tabletop_cpu outputs/wm_start wm_detour_c
 start monolithic_tabletop_cpu outputs/mono_start wm_detour_m
-F="--policy.grounding_channels=4 --policy.grounding_target=roles --policy.grounding_teacher_forcing=0.5 --policy.motion_loss_weight=10.0"
+F=$STAGE4_FLAGS
 if [[ " $METHODS " == *" composed "* ]]; then
   FROM=outputs/wm_start DATA=outputs/detour_push/data taskset -c 0 bash benchmarks/recipes/world_model_cpu.sh \
     "outputs/wm_push_motion10$SFX" 700 compositional "$SEED" 700 $F --policy.grounding_shared=true &

@@ -58,8 +58,10 @@ export BIN
 stamp packages
 
 # 2. demonstrations, every job on its own seed (the episodes are a function of the seed and the index)
-DEMOS="--no-video --image-size 64 --perturb-steps 8 --perturb-fraction 0.5 --detour-steps 12 --detour-fraction 0.5"
-PUSHES=$($BIN/python -c "from lerobot_robodreamer.envs.split import split_instructions as s; print(','.join(i.text for i in s('train') if i.verb == 'push'))")
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
+DEMOS=$STAGE4_DEMOS
+PUSHES=$(stage4_pushes)
 ROOTS=()
 for j in $(seq 1 "$DETOUR_JOBS"); do ROOTS+=("$W/demos/detour_$j"); done
 for j in $(seq 1 "$PUSH_JOBS"); do ROOTS+=("$W/demos/push_$j"); done
@@ -86,7 +88,7 @@ start() {  # NAME: the shipped checkpoint NAME as $W/start_NAME
 }
 start robodreamer_tabletop_cpu; start monolithic_tabletop_cpu; start image_bc_tabletop_cpu
 [ -f "$W/ae/latent_stats.json" ] || $BIN/python benchmarks/recipes/export_autoencoder.py "$W/start_robodreamer_tabletop_cpu" "$W/ae"
-F="--policy.grounding_channels=4 --policy.grounding_target=roles --policy.grounding_teacher_forcing=0.5 --policy.motion_loss_weight=10.0"
+F=$STAGE4_FLAGS
 G="--policy.device=$DEVICE --batch_size=$WM_BATCH --num_workers=$NUM_WORKERS --log_freq=25"
 rm -rf "$W/composed" "$W/monolithic" "$W/image_bc"
 # shellcheck disable=SC2086  # F and G are lists of flags
@@ -106,7 +108,7 @@ done
 stamp train
 
 # 4. the full evaluation, one process per method and set
-LOOP="--policy.track_plan=true --policy.replan_every=32 --policy.plan_lookahead=7"
+LOOP=$SHIPPED_LOOP
 if [ "$EVAL" = 1 ]; then
   for m in composed monolithic image_bc; do
     FLAGS=""; [ $m = image_bc ] || FLAGS=$LOOP

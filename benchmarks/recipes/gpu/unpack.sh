@@ -17,7 +17,9 @@ for m in composed monolithic image_bc; do
   tar -xf "$FROM/$m.tar" -C outputs/gpu/back
   $BIN/python benchmarks/recipes/gpu/half_checkpoint.py full "outputs/gpu/back/$m" "outputs/gpu/$m"
 done
-LOOP="--policy.track_plan=true --policy.replan_every=32 --policy.plan_lookahead=7"
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
+LOOP=$SHIPPED_LOOP
 core=0
 for m in composed monolithic image_bc; do
   if ls benchmarks/results/gpu/results/full_eval_gpu_${m}_*.json > /dev/null 2>&1; then continue; fi

@@ -12,7 +12,9 @@ set -euo pipefail
 cd "$(dirname "$0")/../../.."
 SEED=1 METHODS=monolithic bash benchmarks/recipes/world_model_push_stage_cpu.sh
 SEED=2 bash benchmarks/recipes/world_model_push_stage_cpu.sh   # composed on core 0, monolithic on core 1
-LOOP="--policy.track_plan=true --policy.replan_every=32 --policy.plan_lookahead=7"
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
+LOOP=$SHIPPED_LOOP
 ev() {  # CORE CHECKPOINT NAME [ENV...]: the full evaluation of one checkpoint on one core
   env RESULTS=benchmarks/results/seed_stage4 "${@:4}" taskset -c "$1" bash benchmarks/recipes/full_eval_cpu.sh \
     "outputs/$2/train/checkpoints/000700/pretrained_model" "$3" 3 $LOOP
