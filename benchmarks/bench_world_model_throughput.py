@@ -10,7 +10,11 @@ the variants' steps interleaved so that load drifts hit all alike. Measured, nev
 - ``pixel_new_layout``: language only, at the layout the decoder needs (8 plan frames every 4 steps);
 - ``latent`` (not in the paper): the new layout diffused as 4 x 8 x 8 latents of a frozen `AutoencoderKL`,
   with its encoder's memo warm (the steady state of a run: each dataset frame is encoded once, then read back);
-- ``latent_cold``: the same with the memo cleared before every step (every frame encoded: a run's first epoch).
+- ``latent_cold``: the same with the memo cleared before every step (every frame encoded: a run's first epoch);
+- ``latent_stage4``: the latent model with the shipped composed checkpoint's fourth-stage flags (grounding maps of
+  the components' roles, shared, teacher-forced; the motion-weighted loss): what the shipped recipe trains today;
+- ``latent_stage4_one_component`` (not in the paper): the same with ``max_training_components=1``, one U-Net pass
+  per clip instead of the hybrid objective's ~1.35 on two-component instructions.
 
 Timings do not depend on the weights, so the autoencoder is untrained here. The result JSON records the CPU,
 the threads, the per-step times and each variant's clips/s relative to ``pixel_recipe``.
@@ -39,12 +43,17 @@ PIXEL_RECIPE = dict(image_size=32, plan_frames=4, frame_stride=8, replan_every=4
                     train_parts=("world_model",))
 NEW_LAYOUT = dict(PIXEL_RECIPE, plan_frames=8, frame_stride=4)
 LATENT = dict(NEW_LAYOUT, latent_world_model=True, unet_channels=(32, 64), attention_levels=(False, True))  # world_model_cpu.sh
+# benchmarks/recipes/stage4_flags.sh's STAGE4_FLAGS, with the composed model's --policy.grounding_shared=true
+STAGE4 = dict(LATENT, grounding_channels=4, grounding_target="roles", grounding_teacher_forcing=0.5,
+              motion_loss_weight=10.0, grounding_shared=True)
 VARIANTS = {
     "pixel_recipe": dict(PIXEL_RECIPE, goal_modalities=("goal_image", "goal_sketch"), goal_token_norm=False),
     "pixel_language": PIXEL_RECIPE,
     "pixel_new_layout": NEW_LAYOUT,
     "latent": LATENT,
     "latent_cold": LATENT,
+    "latent_stage4": STAGE4,
+    "latent_stage4_one_component": dict(STAGE4, max_training_components=1),
 }
 
 

@@ -45,11 +45,21 @@ class ConditionSampling:
     condition_dropout_prob: float = 0.1  # the learned null condition
     goal_condition_prob: float = 0.5  # each available goal modality joins the subset with this probability
     goal_only_prob: float = 0.2  # when a goal modality joined, drop the language group this often
+    # Not in the paper: the largest subset of language components one sample draws (0 = all of them, eq. 4). At 1
+    # every component is trained alone, as composable diffusion trains its conditions, and a sample costs one
+    # U-Net pass instead of about 1.35 with two components: more clips per CPU-second.
+    max_components: int = 0
+
+    def __post_init__(self) -> None:
+        if self.max_components < 0:
+            raise ValueError(f"max_components is the largest language subset a training sample draws (0 = all, the "
+                             f"paper's hybrid objective): expected >= 0, got {self.max_components}.")
 
     def language(self, instruction: str, components: list[str], rng: random.Random) -> list[str]:
         if self.composition == "monolithic" or not components or rng.random() < self.whole_instruction_prob:
             return [instruction]
-        size = rng.randint(1, len(components))
+        most = min(len(components), self.max_components or len(components))
+        size = rng.randint(1, most)
         return rng.sample(components, size)
 
     def sample(self, instruction: str, components: list[str], rng: random.Random,

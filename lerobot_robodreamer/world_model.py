@@ -94,6 +94,8 @@ class VideoWorldModel(nn.Module):
     """Args beyond the U-Net config and encoders (each a policy config field of the same name):
     goal_modalities: the multimodal components this model is trained with (subset of GOAL_MODALITIES).
     goal_condition_prob / goal_only_prob: their rates in the training subsets (see `ConditionSampling`).
+    max_training_components: the largest language subset a training sample draws (0 = all, the paper's eq. 4;
+        1 = one component per sample, not in the paper: see `ConditionSampling.max_components`).
     low_res_noise_aug_max / low_res_noise_aug_sample: a super-resolution stage's augmentation of its
         low-resolution input, as a fraction of the diffusion schedule (uniform in [0, max] in training,
         fixed at sampling; Imagen's conditioning augmentation).
@@ -146,6 +148,7 @@ class VideoWorldModel(nn.Module):
         grounding_target: str = "change",
         grounding_teacher_forcing: float = 0.0,
         grounding_shared: bool = False,
+        max_training_components: int = 0,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -154,7 +157,7 @@ class VideoWorldModel(nn.Module):
             raise ValueError(f"goal_modalities={goal_modalities} need a goal encoder.")
         self.composition = composition
         self.sampling = ConditionSampling(composition, whole_instruction_prob, condition_dropout_prob,
-                                          goal_condition_prob, goal_only_prob)
+                                          goal_condition_prob, goal_only_prob, max_training_components)
         self.goal_modalities = tuple(goal_modalities)
         self.min_snr_gamma = min_snr_gamma
         if motion_loss_weight < 0:

@@ -9,7 +9,7 @@ Glossary, paper symbol -> field:
 | plan length (frames after the current)  | `plan_frames`                          |
 | frame sampling interval                 | `frame_stride` (control steps between plan frames) |
 | diffusion steps T / DDIM steps          | `num_train_timesteps` / `num_inference_steps` |
-| hybrid objective subset S'              | `whole_instruction_prob`, `condition_dropout_prob` |
+| hybrid objective subset S'              | `whole_instruction_prob`, `condition_dropout_prob` (`max_training_components`, not in the paper) |
 | non-compositional baseline ("w/o")      | `composition="monolithic"`             |
 | closed-loop re-planning                 | `replan_every`                         |
 | multimodal components m_j (eq. 6-7)     | `goal_modalities`, `goal_condition_prob`, `goal_only_prob`, `plan_with` |
@@ -138,6 +138,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     guidance_scale: float = 3.0  # w; the reference code uses 5 at 337 M parameters
     whole_instruction_prob: float = 0.2  # hybrid objective: train on the whole sentence this often
     condition_dropout_prob: float = 0.1  # learned null condition, for the unconditional score
+    # Not in the paper: the largest subset of language components a training sample draws. 0 = any non-empty subset
+    # (the paper's hybrid objective, eq. 4); 1 = one component per sample, each trained alone (as composable
+    # diffusion trains its conditions): one U-Net pass per clip instead of ~1.35, so more clips per CPU-second.
+    max_training_components: int = 0
     batched_guidance: bool = True  # all N+1 predictions of a DDIM step in one forward pass
 
     # Multimodal composition (paper section 4.3; lerobot_robodreamer.image_conditioning, .conditioning).
@@ -361,6 +365,9 @@ class RoboDreamerConfig(PreTrainedConfig):
         if self.plan_noise not in ("fresh", "episode"):
             raise ValueError(f"plan_noise must be 'fresh' (new noise every re-plan) or 'episode' (one draw per episode). "
                              f"Got {self.plan_noise=!r}.")
+        if self.max_training_components < 0:
+            raise ValueError("max_training_components is the largest language subset a training sample draws (0 = all, "
+                             f"the paper's hybrid objective): expected >= 0. Got {self.max_training_components=}.")
         if not self.idm_imagined_plan_weight >= 0:
             raise ValueError("idm_imagined_plan_weight weighs the IDM loss on imagined plans, expected >= 0 (0 = off). "
                              f"Got {self.idm_imagined_plan_weight=}.")

@@ -450,6 +450,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         composition=config.composition,
         whole_instruction_prob=config.whole_instruction_prob,
         condition_dropout_prob=config.condition_dropout_prob,
+        max_training_components=config.max_training_components,
         diffuse_residual=config.diffuse_residual,
         motion_loss_weight=config.motion_loss_weight,
         ema_decay=config.ema_decay,

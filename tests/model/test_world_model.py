@@ -34,6 +34,23 @@ def test_hybrid_objective_uses_whole_sentence_and_null_at_their_rates():
     assert whole == pytest.approx(0.8 * 0.5, abs=0.03)
 
 
+def test_one_component_objective_trains_each_component_alone_in_one_pass_per_clip():
+    model = make_model(whole_instruction_prob=0.0, condition_dropout_prob=0.0, max_training_components=1)
+    rng = random.Random(0)
+    seen = {tuple(model.sample_training_conditions(INSTRUCTIONS[0], COMPONENTS[0], rng)) for _ in range(100)}
+    assert seen == {("move red block",), ("near blue block",)}  # both, but never together
+    g = torch.Generator().manual_seed(0)
+    first = torch.rand(2, 3, 8, 8, generator=g) * 2 - 1
+    future = first[:, :, None].repeat(1, 1, 2, 1, 1)
+    _, info = model.loss(future, first, INSTRUCTIONS, COMPONENTS, generator=g, rng=random.Random(3))
+    assert info["conditions_per_sample"] == 1.0
+    _, info = make_model(whole_instruction_prob=0.0, condition_dropout_prob=0.0).loss(
+        future, first, INSTRUCTIONS, COMPONENTS, generator=g, rng=random.Random(3))
+    assert info["conditions_per_sample"] > 1.0  # the paper's objective: some clips draw both components
+    with pytest.raises(ValueError, match="max_components"):
+        make_model(max_training_components=-1)
+
+
 def test_monolithic_baseline_conditions_on_the_sentence_only():
     model = make_model(composition="monolithic", condition_dropout_prob=0.0)
     rng = random.Random(0)

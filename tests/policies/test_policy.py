@@ -126,6 +126,13 @@ def test_the_imagined_plan_loss_trains_the_idm_on_the_world_models_own_first_fra
         make_policy(idm_imagined_plan_frame=2)  # plan_frames is 2
 
 
+def test_max_training_components_reaches_the_world_models_objective_and_is_checked():
+    policy = make_policy(max_training_components=1)
+    assert policy.planner.world_model.sampling.max_components == 1
+    with pytest.raises(ValueError, match="max_training_components"):
+        make_policy(max_training_components=-1)
+
+
 def test_train_parts_world_model_only_skips_the_idm_and_bad_parts_are_named():
     policy = make_policy(train_parts=("world_model",))
     pre, _ = make_robodreamer_pre_post_processors(policy.config)
