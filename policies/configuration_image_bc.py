@@ -51,6 +51,13 @@ class ImageBCConfig(PreTrainedConfig):
     # close the loop equally often.
     chunk_size: int = 4
 
+    # Not in the paper: a gripper prior per verb, read off the demonstrations (lerobot_robodreamer.gripper_prior;
+    # benchmarks/recipes/gripper_prior.py writes it into a checkpoint): {verb: gripper action, normalised} for the
+    # verbs whose demonstrations never change the gripper command (on the tabletop: push, closed into a paddle). For
+    # their instructions the loop holds the action's last dimension at that value; the arm stays as learned.
+    # Empty = off (the paper).
+    held_gripper: dict[str, float] = field(default_factory=dict)
+
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             # Images arrive in [0, 1] and are mapped to [-1, 1] inside the model (prepare_frames).

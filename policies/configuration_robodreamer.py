@@ -269,6 +269,12 @@ class RoboDreamerConfig(PreTrainedConfig):
     # the real frame again (1 = every control step). None = frame_stride: one read per plan frame.
     track_read_every: int | None = None
     save_predicted_video: bool = False  # lerobot-eval writes the imagined plans as pred_episode_N.mp4
+    # Not in the paper: a gripper prior per verb, read off the demonstrations (lerobot_robodreamer.gripper_prior;
+    # benchmarks/recipes/gripper_prior.py writes it into a checkpoint): {verb: gripper action, normalised} for the
+    # verbs whose demonstrations never change the gripper command (on the tabletop: push, closed into a paddle). For
+    # their instructions the loop holds the action's last dimension at that value; the arm stays as learned.
+    # Empty = off (the paper).
+    held_gripper: dict[str, float] = field(default_factory=dict)
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {

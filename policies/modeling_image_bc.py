@@ -20,6 +20,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
+from lerobot_robodreamer.gripper_prior import hold_gripper, task_verb
 from lerobot_robodreamer.image_backbones import make_image_backbone
 from lerobot_robodreamer.planner import prepare_frames
 from lerobot_robodreamer.text_encoding import make_text_encoder
@@ -125,7 +126,11 @@ class ImageBCPolicy(PreTrainedPolicy):
         self.eval()
         if not self._action_queue:
             self._action_queue.extend(self.predict_action_chunk(batch).transpose(0, 1))
-        return self._action_queue.popleft()
+        action = self._action_queue.popleft()
+        if self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
+            verbs = [task_verb(t) for t in self._tasks(batch, action.shape[0])]
+            action = hold_gripper(action, verbs, self.config.held_gripper)
+        return action
 
     def generate_model_card(self, *args, **kwargs):
         """RoboDreamer's card (LeRobot's template, without LeRobot's network round trip to huggingface.co,

@@ -36,6 +36,7 @@ from torch import Tensor
 
 from lerobot_robodreamer.cascade import check_stage_chain, low_res_condition, refine_plan
 from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
+from lerobot_robodreamer.gripper_prior import hold_gripper, instruction_verb
 from lerobot_robodreamer.grounding import GroundingMap
 from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encoder, sketch_to_encoder_input
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
@@ -192,7 +193,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             else:
                 chunk = self._follow_tracked_plan(batch)
             self._action_queue.extend(chunk.transpose(0, 1))
-        return self._action_queue.popleft()
+        action = self._action_queue.popleft()
+        if self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
+            components = self._tasks_and_components(batch, action.shape[0])[1]
+            action = hold_gripper(action, [instruction_verb(c) for c in components], self.config.held_gripper)
+        return action
 
     def plans_next_step(self) -> bool:
         """Whether the next `select_action` imagines a new plan (otherwise it reads queued actions or, with

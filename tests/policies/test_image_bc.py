@@ -163,6 +163,15 @@ def test_padded_actions_do_not_count_in_the_loss():
     torch.testing.assert_close(a, b)
 
 
+def test_held_gripper_holds_the_gripper_of_the_listed_verbs_only():
+    obs = {**observation(), "task": ["push red block near blue block", "move red block near blue block"]}
+    free = make_policy().select_action(obs)
+    held = make_policy(held_gripper={"push": -0.3}).select_action(obs)
+    assert held[0, -1].item() == pytest.approx(-0.3)
+    torch.testing.assert_close(held[0, :-1], free[0, :-1])
+    torch.testing.assert_close(held[1], free[1])
+
+
 def test_select_action_plays_the_chunk_then_predicts_again(monkeypatch):
     policy = make_policy()
     obs = observation()

@@ -168,6 +168,17 @@ def test_episode_plan_noise_is_drawn_once_per_episode_and_fresh_noise_at_every_p
         make_policy(plan_noise="fixed")
 
 
+def test_held_gripper_holds_the_gripper_of_the_listed_verbs_only_and_leaves_the_arm():
+    obs = {**observation(), "task": ["push red block near blue block", "move red block near blue block"]}
+    torch.manual_seed(1)
+    free = make_policy().select_action(obs)
+    torch.manual_seed(1)
+    held = make_policy(held_gripper={"push": 0.7}).select_action(obs)
+    assert held[0, -1].item() == pytest.approx(0.7)
+    torch.testing.assert_close(held[0, :-1], free[0, :-1])  # the arm as learned
+    torch.testing.assert_close(held[1], free[1])  # a move is not held
+
+
 def test_select_action_replans_every_replan_every_steps(monkeypatch):
     policy = make_policy()
     calls = []

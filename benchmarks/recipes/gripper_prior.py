@@ -1,0 +1,81 @@
+"""Read the gripper prior per verb off a LeRobotDataset and write it into checkpoints' configs (not in the paper).
+
+    python benchmarks/recipes/gripper_prior.py DATA CHECKPOINT [CHECKPOINT ...] [--dry-run] [--min-fraction 0.995] [--min-steps 100]
+
+For every verb of DATA's tasks (the instruction parser's), the gripper command (the action's last dimension) of all
+its steps: a verb that holds one command in >= --min-fraction of them (on the tabletop: push, closed into a paddle in
+every step) gets that command, normalised with each CHECKPOINT's own action statistics, in the checkpoint's
+``held_gripper`` config field (`lerobot_robodreamer.gripper_prior`). The loop then holds it for those instructions.
+--dry-run prints what it would write. Which verbs are held comes from the data; nothing here names one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from safetensors.torch import load_file
+
+from lerobot_robodreamer.gripper_prior import constant_gripper_verbs, task_verb
+
+
+def dataset_verbs_and_gripper(root: Path) -> tuple[list[str | None], np.ndarray]:
+    """Every step's instruction verb and gripper command (the action's last dimension) in the dataset at root."""
+    files = sorted(glob.glob(str(root / "data" / "*" / "*.parquet")))
+    tasks_file = root / "meta" / "tasks.parquet"
+    if not files or not tasks_file.is_file():
+        raise FileNotFoundError(f"{root} is not a LeRobotDataset v3 (expected data/*/*.parquet and meta/tasks.parquet).")
+    tasks = pd.read_parquet(tasks_file)
+    task_of = {int(i): text for text, i in tasks["task_index"].items()}
+    frames = pd.concat([pd.read_parquet(f, columns=["action", "task_index"]) for f in files], ignore_index=True)
+    gripper = np.stack(frames["action"].to_numpy())[:, -1]
+    return [task_verb(task_of[int(i)]) for i in frames["task_index"]], gripper
+
+
+def action_statistics(checkpoint: Path) -> tuple[float, float]:
+    """The mean and std of the gripper action that the checkpoint's post-processor un-normalises with."""
+    files = glob.glob(str(checkpoint / "policy_postprocessor_step_*_unnormalizer_processor.safetensors"))
+    if not files:
+        raise FileNotFoundError(f"{checkpoint} has no policy_postprocessor_step_*_unnormalizer_processor.safetensors: "
+                                "expected a saved LeRobot checkpoint (pretrained_model directory).")
+    stats = load_file(files[0])
+    if "action.mean" not in stats:
+        raise ValueError(f"{files[0]} has no action.mean: the checkpoint's actions are not MEAN_STD-normalised.")
+    return float(stats["action.mean"][-1]), float(stats["action.std"][-1])
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("data", type=Path)
+    p.add_argument("checkpoints", type=Path, nargs="+")
+    p.add_argument("--min-fraction", type=float, default=0.995)
+    p.add_argument("--min-steps", type=int, default=100, help="steps a verb needs in DATA to be judged")
+    p.add_argument("--dry-run", action="store_true")
+    args = p.parse_args(argv)
+    verbs, gripper = dataset_verbs_and_gripper(args.data)
+    raw = constant_gripper_verbs(gripper, verbs, args.min_fraction, args.min_steps)
+    print(f"{args.data}: {len(gripper)} steps; verbs with one gripper command: {raw or 'none'}")
+    written = {}
+    for checkpoint in args.checkpoints:
+        config_path = checkpoint / "config.json"
+        if not config_path.is_file():
+            raise FileNotFoundError(f"{config_path} does not exist: expected a saved policy directory.")
+        mean, std = action_statistics(checkpoint)
+        held = {verb: (value - mean) / std for verb, value in raw.items()}
+        config = json.loads(config_path.read_text())
+        config["held_gripper"] = held
+        written[str(checkpoint)] = held
+        print(f"{checkpoint}: held_gripper = {held}" + (" (dry run)" if args.dry_run else ""))
+        if not args.dry_run:
+            tmp = config_path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(config, indent=4) + "\n")
+            tmp.replace(config_path)  # whole or not at all
+    return written
+
+
+if __name__ == "__main__":
+    main()
