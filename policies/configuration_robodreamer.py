@@ -275,6 +275,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # their instructions the loop holds the action's last dimension at that value; the arm stays as learned.
     # Empty = off (the paper).
     held_gripper: dict[str, float] = field(default_factory=dict)
+    # false: ignore held_gripper (the paper's loop, on a checkpoint that has one: a dict from the CLI merges into the
+    # saved one, so `--policy.held_gripper={}` cannot empty it)
+    apply_held_gripper: bool = True
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {

@@ -127,7 +127,7 @@ class ImageBCPolicy(PreTrainedPolicy):
         if not self._action_queue:
             self._action_queue.extend(self.predict_action_chunk(batch).transpose(0, 1))
         action = self._action_queue.popleft()
-        if self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
+        if self.config.apply_held_gripper and self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
             verbs = [task_verb(t) for t in self._tasks(batch, action.shape[0])]
             action = hold_gripper(action, verbs, self.config.held_gripper)
         return action

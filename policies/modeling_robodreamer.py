@@ -194,7 +194,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 chunk = self._follow_tracked_plan(batch)
             self._action_queue.extend(chunk.transpose(0, 1))
         action = self._action_queue.popleft()
-        if self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
+        if self.config.apply_held_gripper and self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
             components = self._tasks_and_components(batch, action.shape[0])[1]
             action = hold_gripper(action, [instruction_verb(c) for c in components], self.config.held_gripper)
         return action

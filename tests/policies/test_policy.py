@@ -177,6 +177,9 @@ def test_held_gripper_holds_the_gripper_of_the_listed_verbs_only_and_leaves_the_
     assert held[0, -1].item() == pytest.approx(0.7)
     torch.testing.assert_close(held[0, :-1], free[0, :-1])  # the arm as learned
     torch.testing.assert_close(held[1], free[1])  # a move is not held
+    torch.manual_seed(1)
+    off = make_policy(held_gripper={"push": 0.7}, apply_held_gripper=False).select_action(obs)
+    torch.testing.assert_close(off, free)
 
 
 def test_select_action_replans_every_replan_every_steps(monkeypatch):
