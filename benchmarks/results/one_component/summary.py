@@ -23,7 +23,7 @@ SPLITS = ("test_unseen", "test_seen")
 # objective -> training seed -> (full_eval report, alignment report pattern with {split}, training run under outputs/)
 RUNS = {
     "hybrid": {
-        0: ("full_eval_robodreamer_tabletop_cpu.json", "wm_push/plan_alignment_robodreamer_tabletop_cpu_{split}.json",
+        0: ("paper_loop/full_eval_robodreamer_tabletop_cpu.json", "wm_push/plan_alignment_robodreamer_tabletop_cpu_{split}.json",
             "wm_push_motion10"),
         1: ("wm_push/full_eval_push_motion10_stage_seed1.json", "one_component/plan_alignment_hybrid_seed1_{split}.json",
             "wm_push_motion10_s1"),

@@ -2,7 +2,7 @@
 
     python benchmarks/results/seed_stage4/summary.py   # -> benchmarks/results/seed_stage4/summary.json
 
-Reads the committed full_eval reports: seed 0 is the shipped checkpoint (benchmarks/results/full_eval_*.json and, at
+Reads the committed full_eval reports: seed 0 is the shipped checkpoint without its gripper prior (benchmarks/results/paper_loop/ and, at
 seeds from 2000, wm_push/), the composed seed 1 is session 23's (wm_push/), the rest are run.sh's. Each row pools the
 episodes of every training seed at one evaluation seed, so a training seed with more evaluations does not weigh more.
 """
@@ -19,13 +19,13 @@ HERE = RESULTS / "seed_stage4"
 # method -> training seed -> evaluation seed -> report, relative to benchmarks/results
 REPORTS = {
     "composed": {
-        0: {1000: "full_eval_robodreamer_tabletop_cpu.json", 2000: "wm_push/full_eval_push_motion10_track32_L7_seed2000.json"},
+        0: {1000: "paper_loop/full_eval_robodreamer_tabletop_cpu.json", 2000: "wm_push/full_eval_push_motion10_track32_L7_seed2000.json"},
         1: {1000: "wm_push/full_eval_push_motion10_stage_seed1.json"},
         2: {1000: "seed_stage4/full_eval_composed_stage4_seed2.json",
             2000: "seed_stage4/full_eval_composed_stage4_seed2_unseen_seed2000.json"},
     },
     "monolithic": {
-        0: {1000: "full_eval_monolithic_tabletop_cpu.json", 2000: "wm_push/full_eval_monolithic_push_motion10_seed2000.json"},
+        0: {1000: "paper_loop/full_eval_monolithic_tabletop_cpu.json", 2000: "wm_push/full_eval_monolithic_push_motion10_seed2000.json"},
         1: {1000: "seed_stage4/full_eval_monolithic_stage4_seed1.json",
             2000: "seed_stage4/full_eval_monolithic_stage4_seed1_unseen_seed2000.json"},
         2: {1000: "seed_stage4/full_eval_monolithic_stage4_seed2.json",
@@ -41,11 +41,12 @@ def results_module():
     return module
 
 
-def pooled() -> dict:
-    """{method: {"<set>@<eval seed>": {"per_seed": {seed: [k, n]}, "success": rate}}} over the reports present."""
+def pooled(reports: dict = REPORTS) -> dict:
+    """{method: {"<set>@<eval seed>": {"per_seed": {seed: [k, n]}, "success": rate}}} over the reports present
+    (`reports`: method -> training seed -> evaluation seed -> report, relative to benchmarks/results)."""
     rate = results_module().rate
     out = {}
-    for method, seeds in REPORTS.items():
+    for method, seeds in reports.items():
         rows: dict[str, dict] = {}
         for train_seed, evals in seeds.items():
             for eval_seed, rel in evals.items():
@@ -70,8 +71,7 @@ def pooled() -> dict:
     return out
 
 
-def main() -> None:
-    summary = pooled()
+def print_rows(summary: dict) -> None:
     for key in sorted({k for rows in summary.values() for k in rows}):
         cells = []
         for method, rows in summary.items():
@@ -81,6 +81,11 @@ def main() -> None:
                 cells.append(f"{method} {s['successes']}/{s['n']} ({100 * s['rate']:.1f} %, "
                              f"[{100 * s['ci95'][0]:.1f}, {100 * s['ci95'][1]:.1f}]; {seeds})")
         print(f"{key}: " + " | ".join(cells))
+
+
+def main() -> None:
+    summary = pooled()
+    print_rows(summary)
     (HERE / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(f"wrote {HERE / 'summary.json'}")
 
