@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from lerobot_policy_robodreamer import RoboDreamerConfig
 from lerobot_robodreamer.envs import make_demos
-from policies.configuration_robodreamer import RoboDreamerConfig
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
