@@ -30,10 +30,13 @@ def test_push_demonstrations_hold_the_gripper_closed_and_the_prior_reaches_the_c
     checkpoint.mkdir()
     for f in SHIPPED.glob("policy_postprocessor*"):
         shutil.copy(f, checkpoint)
-    shutil.copy(SHIPPED / "config.json", checkpoint)
+    config = json.loads((SHIPPED / "config.json").read_text())
+    config.pop("held_gripper", None)  # the shipped checkpoint holds one already: start without
+    (checkpoint / "config.json").write_text(json.dumps(config, indent=4))
+    before = (checkpoint / "config.json").read_bytes()
     script = load_script()
     assert script.main([str(tmp_path / "demos"), str(checkpoint), "--min-steps", "10", "--dry-run"])  # prints, writes nothing
-    assert "held_gripper" not in json.loads((checkpoint / "config.json").read_text())
+    assert (checkpoint / "config.json").read_bytes() == before
     written = script.main([str(tmp_path / "demos"), str(checkpoint), "--min-steps", "10"])[str(checkpoint)]
     mean, std = script.action_statistics(checkpoint)
     assert written == {"push": pytest.approx((1.0 - mean) / std)}  # closed (+1), in the policy's units; move opens
