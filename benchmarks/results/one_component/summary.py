@@ -3,7 +3,7 @@
     python benchmarks/results/one_component/summary.py   # -> benchmarks/results/one_component/summary.json
 
 Pools, per objective, the training seeds' closed-loop success (full_eval reports: every instruction, 3 episodes, seeds
-from 1000, the shipped loop) and first-plan alignment (tabletop_plan_alignment.py, the same episodes), with 95 %
+from 1000, the shipped loop, without and with the gripper prior) and first-plan alignment (tabletop_plan_alignment.py, the same episodes), with 95 %
 Wilson intervals. The hybrid rows are the shipped composed checkpoint (seed 0) and seed_stage4's seeds 1 and 2; the
 one-component rows are run.sh's. Training wall clock comes from each run's train.log when it is still under outputs/
 (training_seconds.json keeps what was read).
@@ -33,6 +33,16 @@ RUNS = {
     "one_component": {
         s: (f"one_component/full_eval_one_component_seed{s}.json",
             f"one_component/plan_alignment_one_component_seed{s}_{{split}}.json", f"wm_one_s{s}") for s in (0, 1)
+    },
+    # the closed loop with the gripper prior (run_prior.sh; the hybrid's from gripper_prior/); alignment is the world
+    # model's, which the prior does not touch
+    "hybrid_held_gripper": {
+        0: ("full_eval_robodreamer_tabletop_cpu.json", "", "wm_push_motion10"),
+        1: ("gripper_prior/full_eval_composed_seed1_held_gripper.json", "", "wm_push_motion10_s1"),
+        2: ("gripper_prior/full_eval_composed_seed2_held_gripper.json", "", "wm_push_motion10_s2"),
+    },
+    "one_component_held_gripper": {
+        s: (f"one_component/full_eval_one_component_seed{s}_held_gripper.json", "", f"wm_one_s{s}") for s in (0, 1)
     },
 }
 
@@ -70,7 +80,7 @@ def main() -> None:
                 for split in SPLITS:
                     if split in report:
                         cell[f"success_{split}"] = [report[split]["success"]["successes"], report[split]["success"]["n"]]
-            for split in SPLITS:
+            for split in SPLITS if align else ():
                 path = RESULTS / align.format(split=split)
                 if path.is_file():
                     report = json.loads(path.read_text())
