@@ -25,9 +25,8 @@ from lerobot_robodreamer.language import parse_instruction
 
 def instruction_verb(components: Sequence[str]) -> str | None:
     """The verb of a parsed instruction: the first word of its first component, or None without components."""
-    if not components or not components[0].split():
-        return None
-    return components[0].split()[0].lower()
+    words = components[0].split() if components else []
+    return words[0].lower() if words else None
 
 
 def constant_gripper_verbs(gripper: np.ndarray, verbs: Iterable[str | None], min_fraction: float = 0.995,

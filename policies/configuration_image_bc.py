@@ -51,14 +51,9 @@ class ImageBCConfig(PreTrainedConfig):
     # close the loop equally often.
     chunk_size: int = 4
 
-    # Not in the paper: a gripper prior per verb, read off the demonstrations (lerobot_robodreamer.gripper_prior;
-    # benchmarks/recipes/gripper_prior.py writes it into a checkpoint): {verb: gripper action, normalised} for the
-    # verbs whose demonstrations never change the gripper command (on the tabletop: push, closed into a paddle). For
-    # their instructions the loop holds the action's last dimension at that value; the arm stays as learned.
-    # Empty = off (the paper).
+    # Not in the paper: the gripper prior per verb, as RoboDreamerConfig's fields of the same names
+    # (lerobot_robodreamer.gripper_prior; benchmarks/recipes/gripper_prior.py writes it). Empty = off.
     held_gripper: dict[str, float] = field(default_factory=dict)
-    # false: ignore held_gripper (the paper's loop, on a checkpoint that has one: a dict from the CLI merges into the
-    # saved one, so `--policy.held_gripper={}` cannot empty it)
     apply_held_gripper: bool = True
 
     normalization_mapping: dict[str, NormalizationMode] = field(

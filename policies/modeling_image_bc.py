@@ -125,12 +125,12 @@ class ImageBCPolicy(PreTrainedPolicy):
         """One action per environment, (B, A); predicts a new chunk every `chunk_size` steps."""
         self.eval()
         if not self._action_queue:
-            self._action_queue.extend(self.predict_action_chunk(batch).transpose(0, 1))
-        action = self._action_queue.popleft()
-        if self.config.apply_held_gripper and self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
-            verbs = [task_verb(t) for t in self._tasks(batch, action.shape[0])]
-            action = hold_gripper(action, verbs, self.config.held_gripper)
-        return action
+            chunk = self.predict_action_chunk(batch)
+            if self.config.apply_held_gripper and self.config.held_gripper:  # the gripper prior (not in the paper)
+                chunk = hold_gripper(chunk, [task_verb(t) for t in self._tasks(batch, chunk.shape[0])],
+                                     self.config.held_gripper)
+            self._action_queue.extend(chunk.transpose(0, 1))
+        return self._action_queue.popleft()
 
     def generate_model_card(self, *args, **kwargs):
         """RoboDreamer's card (LeRobot's template, without LeRobot's network round trip to huggingface.co,

@@ -192,12 +192,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 chunk = self.predict_action_chunk(batch, noise=noise, generator=generator)
             else:
                 chunk = self._follow_tracked_plan(batch)
+            if self.config.apply_held_gripper and self.config.held_gripper:  # the gripper prior (not in the paper)
+                components = self._tasks_and_components(batch, chunk.shape[0])[1]
+                chunk = hold_gripper(chunk, [instruction_verb(c) for c in components], self.config.held_gripper)
             self._action_queue.extend(chunk.transpose(0, 1))
-        action = self._action_queue.popleft()
-        if self.config.apply_held_gripper and self.config.held_gripper:  # the gripper prior per verb (not in the paper; lerobot_robodreamer.gripper_prior)
-            components = self._tasks_and_components(batch, action.shape[0])[1]
-            action = hold_gripper(action, [instruction_verb(c) for c in components], self.config.held_gripper)
-        return action
+        return self._action_queue.popleft()
 
     def plans_next_step(self) -> bool:
         """Whether the next `select_action` imagines a new plan (otherwise it reads queued actions or, with

@@ -2,7 +2,7 @@
 # One component per training clip (--policy.max_training_components=1, not in the paper) against the paper's hybrid
 # objective, in the shipped composed checkpoint's fourth world-model stage, at equal wall clock and equal data:
 #   the same start (outputs/wm_start), demonstrations (outputs/detour_push) and flags as world_model_push_stage_cpu.sh,
-#   925 steps instead of 700, because one pass per clip makes a step 1.32x faster (0.52 against 0.69 s at batch 16,
+#   925 steps instead of 700, because one pass per clip makes a step 1.32x faster (0.49 against 0.65 s at batch 16,
 #   one thread, interleaved in one process: bench_world_model_throughput.py's latent_stage4 rows). Seeds 0 and 1, one
 #   per core. Then, for each, the shipped rows' full evaluation (every instruction, 3 episodes, seeds from 1000, the
 #   shipped loop) and first-plan alignment on both sets; and the hybrid stage's seeds 1 and 2 (seed_stage4/run.sh)
