@@ -278,6 +278,15 @@ class RoboDreamerConfig(PreTrainedConfig):
     # false: ignore held_gripper (the paper's loop, on a checkpoint that has one: a dict from the CLI merges into the
     # saved one, so `--policy.held_gripper={}` cannot empty it)
     apply_held_gripper: bool = True
+    # Not in the paper: re-plan at once (a new plan from fresh noise) when the loop stalls where no demonstration
+    # does: its last stall_replan_steps actions all closed the gripper (normalised gripper action above
+    # stall_gripper_closed_above) and its normalised state moved less than stall_replan_distance over them
+    # (lerobot_robodreamer.stall; benchmarks/recipes/stall_replan.py reads both numbers off the demonstrations into a
+    # checkpoint). Why: carries fail by hovering, held over the goal, and the world model asked from there draws the
+    # hover again. 0 steps = off (the scheduled re-plans only, as in the paper).
+    stall_replan_steps: int = 0
+    stall_replan_distance: float = 0.0
+    stall_gripper_closed_above: float = 0.0
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -298,6 +307,9 @@ class RoboDreamerConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        if self.stall_replan_steps < 0 or (self.stall_replan_steps > 0 and not self.stall_replan_distance > 0):
+            raise ValueError("stall_replan_steps must be >= 0 (0 = off), and stall_replan_distance > 0 when it is on. "
+                             f"Got {self.stall_replan_steps=}, {self.stall_replan_distance=}.")
         if self.composition not in ("compositional", "monolithic"):
             raise ValueError(f"composition must be 'compositional' or 'monolithic'. Got {self.composition=}.")
         check_text_encoder_fields(self.text_encoder, self.text_encoder_path, self.text_ngrams)

@@ -42,6 +42,7 @@ from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encode
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
 from lerobot_robodreamer.perceiver import PerceiverResampler
 from lerobot_robodreamer.planner import RoboDreamerPlanner, prepare_frames
+from lerobot_robodreamer.stall import StallDetector
 from lerobot_robodreamer.text_encoding import make_text_encoder
 from lerobot_robodreamer.video_unet import VideoUNetConfig
 from lerobot_robodreamer.world_model import VideoWorldModel
@@ -82,6 +83,9 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         self._tracked_plan: Tensor | None = None  # track_plan: the plan being followed, (B, C, T, H, W)
         self._tracked_states: Tensor | None = None  # and, with plan_states, its planned states (B, T, S)
         self._tracked_steps = 0  # how many of its steps the loop has taken
+        cfg = self.config
+        self._stall = (StallDetector(cfg.stall_replan_steps, cfg.stall_replan_distance, cfg.stall_gripper_closed_above)
+                       if cfg.stall_replan_steps else None)  # re-plan when the loop stalls (not in the paper)
 
     def update(self) -> None:
         """Called by lerobot-train after every optimizer step: keep the EMA weights used for sampling."""
@@ -187,6 +191,9 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                       generator: torch.Generator | None = None) -> Tensor:
         """One action per environment, (B, A); plans again every `replan_every` steps (closed loop)."""
         self.eval()
+        if self._stall is not None and self._stall.observe(self._current_observation(batch)[1]):
+            self._action_queue.clear()  # a stall where no demonstration stalls: imagine a new plan now
+            self._tracked_plan = None
         if not self._action_queue:
             if self.plans_next_step():
                 chunk = self.predict_action_chunk(batch, noise=noise, generator=generator)
@@ -196,7 +203,10 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 components = self._tasks_and_components(batch, chunk.shape[0])[1]
                 chunk = hold_gripper(chunk, [instruction_verb(c) for c in components], self.config.held_gripper)
             self._action_queue.extend(chunk.transpose(0, 1))
-        return self._action_queue.popleft()
+        action = self._action_queue.popleft()
+        if self._stall is not None:
+            self._stall.acted(action)
+        return action
 
     def plans_next_step(self) -> bool:
         """Whether the next `select_action` imagines a new plan (otherwise it reads queued actions or, with

@@ -182,6 +182,28 @@ def test_held_gripper_holds_the_gripper_of_the_listed_verbs_only_and_leaves_the_
     torch.testing.assert_close(off, free)
 
 
+def test_stall_replan_plans_anew_when_the_closed_gripper_holds_still_and_not_while_it_moves(monkeypatch):
+    def run(states, closed_above, **overrides):
+        settings = dict(stall_replan_steps=4, stall_replan_distance=0.1, stall_gripper_closed_above=closed_above)
+        policy = make_policy(plan_frames=4, frame_stride=3, replan_every=12, track_plan=True, **{**settings, **overrides})
+        plans = []
+        original = policy.predict_action_chunk
+        monkeypatch.setattr(policy, "predict_action_chunk", lambda batch, **kw: plans.append(1) or original(batch, **kw))
+        for state in states:
+            policy.select_action({**observation(), OBS_STATE: state})
+        return len(plans)
+
+    still = [torch.zeros(2, 4)] * 12
+    moving = [torch.full((2, 4), 0.2 * k) for k in range(12)]
+    # every action counts as closed: a still state re-plans after 4 steps and again 4 steps later (steps 4 and 8)
+    assert run(still, closed_above=-1e9) == 3
+    assert run(moving, closed_above=-1e9) == 1  # it moves: only the first plan
+    assert run(still, closed_above=1e9) == 1  # the gripper is open: no stall
+    assert run(still, closed_above=-1e9, stall_replan_steps=0) == 1  # off: the scheduled plans only
+    with pytest.raises(ValueError, match="stall_replan_distance > 0"):
+        make_policy(stall_replan_steps=4)
+
+
 def test_select_action_replans_every_replan_every_steps(monkeypatch):
     policy = make_policy()
     calls = []

@@ -1,0 +1,92 @@
+"""Read the stall re-plan off a LeRobotDataset and write it into checkpoints' configs (not in the paper).
+
+    python benchmarks/recipes/stall_replan.py DATA CHECKPOINT [CHECKPOINT ...] [--steps 8] [--dry-run]
+
+In each CHECKPOINT's own normalised units (its pre-processor's state statistics, its post-processor's action
+statistics): the gripper counts as closed above the midpoint of DATA's two gripper commands (the action's last
+dimension), and the stall distance is the least any demonstration's state moves over --steps steps with the gripper
+commanded closed throughout (`lerobot_robodreamer.stall.demonstration_stall_distance`). The checkpoint's config gets
+``stall_replan_steps``, ``stall_replan_distance`` and ``stall_gripper_closed_above``; the loop then re-plans at once
+when it moves less than that (`StallDetector`). --dry-run prints what it would write. Both numbers come from the data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from safetensors.torch import load_file
+
+from lerobot_robodreamer.stall import demonstration_stall_distance
+
+
+def dataset_episodes(root: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every episode's (states (N, S), actions (N, A)) in the LeRobotDataset v3 at root, raw units."""
+    files = sorted(glob.glob(str(root / "data" / "*" / "*.parquet")))
+    if not files:
+        raise FileNotFoundError(f"{root} is not a LeRobotDataset v3 (expected data/*/*.parquet).")
+    frames = pd.concat([pd.read_parquet(f, columns=["observation.state", "action", "episode_index", "frame_index"])
+                        for f in files], ignore_index=True).sort_values(["episode_index", "frame_index"])
+    return [(np.stack(ep["observation.state"].to_numpy()), np.stack(ep["action"].to_numpy()))
+            for _, ep in frames.groupby("episode_index", sort=True)]
+
+
+def normaliser_statistics(checkpoint: Path, processor: str, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and std of feature `key` that the checkpoint's `processor` ("preprocessor" or "postprocessor")
+    normalises or un-normalises with."""
+    files = glob.glob(str(checkpoint / f"policy_{processor}_step_*_*normalizer_processor.safetensors"))
+    if not files:
+        raise FileNotFoundError(f"{checkpoint} has no policy_{processor}_step_*_normalizer_processor.safetensors: "
+                                "expected a saved LeRobot checkpoint (pretrained_model directory).")
+    stats = load_file(files[0])
+    if f"{key}.mean" not in stats:
+        raise ValueError(f"{files[0]} has no {key}.mean: the checkpoint's {key} is not MEAN_STD-normalised.")
+    return stats[f"{key}.mean"].double().numpy(), stats[f"{key}.std"].double().numpy()
+
+
+def stall_settings(episodes: list[tuple[np.ndarray, np.ndarray]], checkpoint: Path, steps: int) -> dict:
+    """The three config fields for `checkpoint`, from the raw `episodes` of `dataset_episodes`."""
+    s_mean, s_std = normaliser_statistics(checkpoint, "preprocessor", "observation.state")
+    a_mean, a_std = normaliser_statistics(checkpoint, "postprocessor", "action")
+    gripper = np.concatenate([actions[:, -1] for _, actions in episodes])
+    if np.isclose(gripper.min(), gripper.max()):
+        raise ValueError(f"The demonstrations' gripper command is always {gripper.min()}: no closed one to tell apart.")
+    closed_raw = 0.5 * (gripper.min() + gripper.max())
+    normalised = [((states - s_mean) / s_std, actions[:, -1] > closed_raw) for states, actions in episodes]
+    return {"stall_replan_steps": steps,
+            "stall_replan_distance": demonstration_stall_distance(normalised, steps),
+            "stall_gripper_closed_above": float((closed_raw - a_mean[-1]) / a_std[-1])}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("data", type=Path)
+    p.add_argument("checkpoints", type=Path, nargs="+")
+    p.add_argument("--steps", type=int, default=8, help="the window: actions in a row with the gripper closed")
+    p.add_argument("--dry-run", action="store_true")
+    args = p.parse_args(argv)
+    episodes = dataset_episodes(args.data)
+    print(f"{args.data}: {len(episodes)} episodes, {sum(len(s) for s, _ in episodes)} steps")
+    written = {}
+    for checkpoint in args.checkpoints:
+        config_path = checkpoint / "config.json"
+        if not config_path.is_file():
+            raise FileNotFoundError(f"{config_path} does not exist: expected a saved policy directory.")
+        settings = stall_settings(episodes, checkpoint, args.steps)
+        written[str(checkpoint)] = settings
+        print(f"{checkpoint}: {settings}" + (" (dry run)" if args.dry_run else ""))
+        if not args.dry_run:
+            config = json.loads(config_path.read_text())
+            config.update(settings)
+            tmp = config_path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(config, indent=4) + "\n")
+            tmp.replace(config_path)  # whole or not at all
+    return written
+
+
+if __name__ == "__main__":
+    main()
