@@ -1,0 +1,138 @@
+"""A paired closed-loop comparison: one checkpoint as it is (A) and with config overrides (B), on the same episodes
+with the same plan noise.
+
+    python benchmarks/tabletop_paired_loop.py --checkpoint checkpoints/robodreamer_tabletop_cpu \
+        --instructions test_seen --episodes-per-instruction 3 --seed 1000 --set stall_replan_steps=0 \
+        --out outputs/paired.json
+
+Why not two lerobot-eval runs: lerobot-eval draws every episode's plan noise from one random stream, so a change
+that ends one episode a step earlier changes the noise of every later episode, and two runs differ by more than the
+change (the shipped composed checkpoint gives 48/93 and 40/93 unseen from two seeds). Here each episode resets the
+environment with its seed and samples its plans from a generator seeded by the same seed, for A and B alike, so
+an episode that differs differs because of the change. The loop is lerobot-eval's: the checkpoint's pre-processor,
+`select_action`, its post-processor, the environment's success ending the episode.
+
+`--out` gets both success counts with 95 % Wilson intervals, the episodes B gained and lost, the exact two-sided
+McNemar (sign-test) p-value over the discordant episodes, and every episode's outcome.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib.util
+import json
+import shlex
+import sys
+import time
+from math import comb
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def sibling(name: str):
+    """A benchmarks/ module loaded by path (the diagnostics share their episode helpers this way)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """["key=value", ...] -> {key: value}, each value read as a Python literal (a bare word stays a string)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE, e.g. --set stall_replan_steps=0")
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value
+    return out
+
+
+def mcnemar_p(gained: int, lost: int) -> float:
+    """The exact two-sided sign-test p-value of `gained` against `lost` discordant pairs (1.0 when there are none)."""
+    n, k = gained + lost, min(gained, lost)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2 * sum(comb(n, i) for i in range(k + 1)) / 2**n)
+
+
+def run_episode(policy, pre, post, env, text: str, seed: int, max_steps: int) -> bool:
+    """One closed-loop episode, reset with `seed`, plans sampled from a generator seeded by `seed` -> success."""
+    import numpy as np
+    import torch
+
+    cfg = policy.config
+    obs, _ = env.reset(seed=seed)
+    policy.reset()
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(max_steps):
+        frame = torch.from_numpy(np.asarray(obs["pixels"], dtype=np.uint8)).permute(2, 0, 1).float() / 255
+        batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
+        action = post(policy.select_action(batch, generator=generator)).squeeze(0).numpy()
+        obs, _, terminated, truncated, info = env.step(action)
+        if info.get("is_success") or terminated:
+            return bool(info.get("is_success", terminated))
+        if truncated:
+            break
+    return False
+
+
+def main(argv: list[str] | None = None) -> dict:
+    alignment = sibling("tabletop_plan_alignment")
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    alignment.add_episode_arguments(ap)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config field of B (repeatable); A is the checkpoint as it is")
+    ap.add_argument("--max-steps", type=int, default=80, help="control steps per episode (the tabletop's 80)")
+    ap.add_argument("--out", type=Path, required=True, help="the report (JSON)")
+    args = ap.parse_args(argv)
+    overrides = parse_overrides(args.set)
+    if not overrides:
+        raise SystemExit("--set: give at least one config field for B, e.g. --set stall_replan_steps=0")
+    if args.episodes_per_instruction < 1 or args.max_steps < 1:
+        raise SystemExit("--episodes-per-instruction and --max-steps must be at least 1")
+    texts = alignment.parse_instructions(args.instructions)
+    policy, pre = alignment.load_policy(args.checkpoint)
+    unknown = [k for k in overrides if not hasattr(policy.config, k)]
+    if unknown:
+        raise SystemExit(f"--set {unknown}: not fields of {type(policy.config).__name__}")
+    from lerobot.policies.factory import make_pre_post_processors
+
+    _, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
+    a_config = {k: getattr(policy.config, k) for k in overrides}
+    size = policy.config.image_features[policy.config.camera_key].shape[-1]
+    start, rows = time.time(), []
+    for env, text, seed in alignment.tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
+        outcome = {}
+        for side, config in (("a", a_config), ("b", overrides)):
+            for k, v in config.items():
+                setattr(policy.config, k, v)
+            outcome[side] = run_episode(policy, pre, post, env, text, seed, args.max_steps)
+        rows.append({"instruction": text, "seed": seed, **outcome})
+        print(f"{text:<45} seed {seed}: A {'+' if outcome['a'] else '-'}  B {'+' if outcome['b'] else '-'}", flush=True)
+    results = sibling("tabletop_results")
+    gained = [f"{r['instruction']}|{r['seed']}" for r in rows if r["b"] and not r["a"]]
+    lost = [f"{r['instruction']}|{r['seed']}" for r in rows if r["a"] and not r["b"]]
+    ckpt = args.checkpoint.resolve()
+    report = {"a": results.rate(sum(r["a"] for r in rows), len(rows)), "b": results.rate(sum(r["b"] for r in rows), len(rows)),
+              "b_overrides": overrides, "a_values": {k: v if isinstance(v, (int, float, str, bool)) or v is None else str(v)
+                                                     for k, v in a_config.items()},
+              "gained": gained, "lost": lost, "mcnemar_p": mcnemar_p(len(gained), len(lost)),
+              "command": shlex.join(["python", "benchmarks/tabletop_paired_loop.py", *(sys.argv[1:] if argv is None else argv)]),
+              "checkpoint": str(ckpt.relative_to(REPO)) if ckpt.is_relative_to(REPO) else str(ckpt),
+              "episodes_per_instruction": args.episodes_per_instruction, "seed": args.seed, "max_steps": args.max_steps,
+              "seconds": round(time.time() - start, 1), "episodes": rows}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"A {report['a']['successes']}/{len(rows)}  B {report['b']['successes']}/{len(rows)}  "
+          f"B gained {len(gained)}, lost {len(lost)} (McNemar p = {report['mcnemar_p']:.3f})")
+    return report
+
+
+if __name__ == "__main__":
+    main()
