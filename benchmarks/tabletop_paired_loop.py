@@ -1,9 +1,10 @@
-"""A paired closed-loop comparison: one checkpoint as it is (A) and with config overrides (B), on the same episodes
-with the same plan noise.
+"""A paired closed-loop comparison: one checkpoint as it is (A) and with config overrides, or another checkpoint (B),
+on the same episodes with the same plan noise.
 
     python benchmarks/tabletop_paired_loop.py --checkpoint checkpoints/robodreamer_tabletop_cpu \
         --instructions test_seen --episodes-per-instruction 3 --seed 1000 --set stall_replan_steps=0 \
         --out outputs/paired.json
+    python benchmarks/tabletop_paired_loop.py --checkpoint A_DIR --checkpoint-b B_DIR --instructions test_seen ...
 
 Why not two lerobot-eval runs: lerobot-eval draws every episode's plan noise from one random stream, so a change
 that ends one episode a step earlier changes the noise of every later episode, and two runs differ by more than the
@@ -88,29 +89,37 @@ def main(argv: list[str] | None = None) -> dict:
     alignment.add_episode_arguments(ap)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a config field of B (repeatable); A is the checkpoint as it is")
+    ap.add_argument("--checkpoint-b", type=Path, default=None,
+                    help="B is this checkpoint (with the --set fields, if any) instead of --checkpoint's")
     ap.add_argument("--max-steps", type=int, default=80, help="control steps per episode (the tabletop's 80)")
     ap.add_argument("--out", type=Path, required=True, help="the report (JSON)")
     args = ap.parse_args(argv)
     overrides = parse_overrides(args.set)
-    if not overrides:
-        raise SystemExit("--set: give at least one config field for B, e.g. --set stall_replan_steps=0")
+    if not overrides and args.checkpoint_b is None:
+        raise SystemExit("--set or --checkpoint-b: give B, e.g. --set stall_replan_steps=0")
     if args.episodes_per_instruction < 1 or args.max_steps < 1:
         raise SystemExit("--episodes-per-instruction and --max-steps must be at least 1")
     texts = alignment.parse_instructions(args.instructions)
-    policy, pre = alignment.load_policy(args.checkpoint)
-    unknown = [k for k in overrides if not hasattr(policy.config, k)]
-    if unknown:
-        raise SystemExit(f"--set {unknown}: not fields of {type(policy.config).__name__}")
     from lerobot.policies.factory import make_pre_post_processors
 
-    _, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
-    a_config = {k: getattr(policy.config, k) for k in overrides}
-    size = policy.config.image_features[policy.config.camera_key].shape[-1]
+    def load(checkpoint: Path):
+        policy, pre = alignment.load_policy(checkpoint)
+        return policy, pre, make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))[1]
+
+    sides = {"a": load(args.checkpoint)}
+    sides["b"] = load(args.checkpoint_b) if args.checkpoint_b is not None else sides["a"]
+    unknown = [k for k in overrides if not hasattr(sides["b"][0].config, k)]
+    if unknown:
+        raise SystemExit(f"--set {unknown}: not fields of {type(sides['b'][0].config).__name__}")
+    a_config = {k: getattr(sides["a"][0].config, k) for k in overrides}
+    configs = {"a": a_config if args.checkpoint_b is None else {}, "b": overrides}
+    size = sides["a"][0].config.image_features[sides["a"][0].config.camera_key].shape[-1]
     start, rows = time.time(), []
     for env, text, seed in alignment.tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
         outcome = {}
-        for side, config in (("a", a_config), ("b", overrides)):
-            for k, v in config.items():
+        for side in ("a", "b"):
+            policy, pre, post = sides[side]
+            for k, v in configs[side].items():
                 setattr(policy.config, k, v)
             outcome[side] = run_episode(policy, pre, post, env, text, seed, args.max_steps)
         rows.append({"instruction": text, "seed": seed, **outcome})
@@ -120,6 +129,7 @@ def main(argv: list[str] | None = None) -> dict:
     lost = [f"{r['instruction']}|{r['seed']}" for r in rows if r["a"] and not r["b"]]
     ckpt = args.checkpoint.resolve()
     report = {"a": results.rate(sum(r["a"] for r in rows), len(rows)), "b": results.rate(sum(r["b"] for r in rows), len(rows)),
+              "checkpoint_b": None if args.checkpoint_b is None else str(args.checkpoint_b),
               "b_overrides": overrides, "a_values": {k: v if isinstance(v, (int, float, str, bool)) or v is None else str(v)
                                                      for k, v in a_config.items()},
               "gained": gained, "lost": lost, "mcnemar_p": mcnemar_p(len(gained), len(lost)),

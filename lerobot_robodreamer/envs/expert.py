@@ -261,7 +261,7 @@ class ExpertEpisode:
 
 def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: int = 0,
                   rng: np.random.Generator | None = None, detour_steps: int = 0,
-                  detour_latest: int = 0) -> ExpertEpisode:
+                  detour_latest: int = 0, hover_steps: int = 0) -> ExpertEpisode:
     """Run the expert from a just-reset env (whose reset returned `first_obs`) to the end of the episode.
 
     With `retreat_steps`, it keeps acting for up to that many steps after the first success (the
@@ -284,12 +284,20 @@ def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: i
     before it lowers the block, DETOUR_BEFORE), and a block
     it holds then is carried along (fingers closed, at the carry height), so the episode starts from "carrying
     it towards the wrong place" as well.
+
+    A hover demonstration (`hover_steps` > 0, for the world model, not in the paper): the closed loop's carry
+    failure as the lead-in. The expert carries the block over its goal, up to where it would lower it, and the
+    gripper then holds still there, fingers closed, for 1 to `hover_steps` steps; the recording starts there, so
+    the episode is the expert lowering and releasing from "held over the goal". Carries only (not push or pick).
     """
     base = getattr(env, "unwrapped", env)
     if perturb_steps < 0:
         raise ValueError(f"record_expert: perturb_steps must be >= 0, got {perturb_steps}.")
-    if (perturb_steps or detour_steps) and rng is None:
-        raise ValueError("record_expert: perturb_steps or detour_steps > 0 needs an rng (np.random.Generator).")
+    if (perturb_steps or detour_steps or hover_steps) and rng is None:
+        raise ValueError("record_expert: perturb_steps, detour_steps or hover_steps > 0 needs an rng (np.random.Generator).")
+    if hover_steps < 0 or (hover_steps and (perturb_steps or detour_steps)):
+        raise ValueError(f"record_expert: hover_steps must be >= 0 and goes alone, got {hover_steps} with "
+                         f"perturb_steps={perturb_steps}, detour_steps={detour_steps}.")
     if detour_steps < 0 or detour_latest < 0:
         raise ValueError(f"record_expert: detour_steps and detour_latest must be >= 0, got {detour_steps} and "
                          f"{detour_latest}.")
@@ -311,6 +319,17 @@ def record_expert(env, first_obs: dict, retreat_steps: int = 0, perturb_steps: i
             first_obs, _, _, _, info = env.step(expert._over(np.r_[target[:2], height], close))
             if info["is_success"]:
                 break
+    elif hover_steps:
+        if base.instruction.verb in ("push", "pick"):
+            raise ValueError(f"record_expert: a hover demonstration needs a carry to a place, got {base.instruction}.")
+        info = {"is_success": False}
+        for _ in range(base._max_episode_steps - base._steps):
+            first_obs, _, _, _, info = env.step(expert.act())
+            if expert.phase in ("lower", "release") or info["is_success"]:
+                break
+        hold = base.tcp.copy()
+        for _ in range(int(rng.integers(1, hover_steps + 1)) if not info["is_success"] else 0):
+            first_obs, _, _, _, info = env.step(expert._move(hold, True))
     elif perturb_steps:
         lead_in = [expert.act for _ in range(int(rng.integers(0, PERTURB_LATEST + 1)))]
         lead_in += [lambda: rng.uniform(-1.0, 1.0, 4).astype(np.float32) for _ in range(int(rng.integers(1, perturb_steps + 1)))]

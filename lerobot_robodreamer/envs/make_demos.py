@@ -85,23 +85,25 @@ def is_detour_episode(index: int, seed: int, detour_fraction: float) -> bool:
 
 def generate_episode(env, instruction: str, index: int, seed: int, perturb_steps: int = 0,
                      perturb_fraction: float = 1.0, detour_steps: int = 0,
-                     detour_fraction: float = 0.0, detour_latest: int = 0) -> tuple[list[dict], int]:
+                     detour_fraction: float = 0.0, detour_latest: int = 0, hover_steps: int = 0) -> tuple[list[dict], int]:
     """Expert frames of a successful episode (retrying fresh seeds) and the number of failed attempts.
 
     With `perturb_steps`, a `perturb_fraction` of the episodes are recovery demonstrations (`record_expert`):
     the expert finishing from a state reached by its own lead-in and up to `perturb_steps` random actions.
     With `detour_steps`, a `detour_fraction` of them (drawn first) are detour demonstrations instead: the expert
     finishing after the gripper headed for a wrong block for up to `detour_steps` steps (after up to
-    `detour_latest` expert steps: a detour in mid-episode)."""
+    `detour_latest` expert steps: a detour in mid-episode). With `hover_steps`, every episode is a hover
+    demonstration: the expert lowering and releasing after the gripper held the block over its goal."""
     from .expert import RETREAT_STEPS, record_expert
 
     detour = detour_steps > 0 and is_detour_episode(index, seed, detour_fraction)
     recovery = not detour and perturb_steps > 0 and is_recovery_episode(index, seed, perturb_fraction)
     for attempt in range(MAX_ATTEMPTS):
         obs, _ = env.reset(seed=episode_seed(index, attempt, seed), options={"instruction": instruction})
-        rng = np.random.default_rng([seed, index, attempt]) if recovery or detour else None
+        rng = np.random.default_rng([seed, index, attempt]) if recovery or detour or hover_steps else None
         episode = record_expert(env, obs, retreat_steps=RETREAT_STEPS, perturb_steps=perturb_steps if recovery else 0,
-                                rng=rng, detour_steps=detour_steps if detour else 0, detour_latest=detour_latest)
+                                rng=rng, detour_steps=detour_steps if detour else 0, detour_latest=detour_latest,
+                                hover_steps=hover_steps)
         if episode.success:
             hold = np.r_[0.0, 0.0, 0.0, episode.actions[-1][3]].astype(np.float32)  # no-op: keep the gripper
             return [
@@ -125,7 +127,8 @@ def _plan(args: argparse.Namespace, instructions: list[str]) -> dict:
         "perturb_steps": args.perturb_steps, "perturb_fraction": args.perturb_fraction,
         "repo_id": args.repo_id, "instructions": instructions,
     } | ({"detour_steps": args.detour_steps, "detour_fraction": args.detour_fraction} if args.detour_steps else {}) \
-      | ({"detour_latest": args.detour_latest} if args.detour_latest else {})  # fmt: skip
+      | ({"detour_latest": args.detour_latest} if args.detour_latest else {}) \
+      | ({"hover_steps": args.hover_steps} if args.hover_steps else {})  # fmt: skip
 
 
 def planned_tasks(plan: dict) -> list[str]:
@@ -146,7 +149,7 @@ def _write_shard(env, root: Path, args, plan: dict, tasks: list[str], start: int
         for index in range(start, stop):
             instruction = episode_instruction(plan["instructions"], index, args.seed)
             frames, failed = generate_episode(env, instruction, index, args.seed, args.perturb_steps, args.perturb_fraction,
-                                              args.detour_steps, args.detour_fraction, args.detour_latest)
+                                              args.detour_steps, args.detour_fraction, args.detour_latest, args.hover_steps)
             failures += failed
             writer.add_episode(frames, instruction)
             bar.update(1)
@@ -193,6 +196,11 @@ def make_demos(args: argparse.Namespace) -> Path:
                          f"({args.detour_fraction}) in [0, 1].")
     if args.detour_latest < 0 or (args.detour_latest and not args.detour_steps):
         raise ValueError(f"--detour-latest ({args.detour_latest}) must be >= 0, and it needs --detour-steps.")
+    if args.hover_steps < 0 or (args.hover_steps and (args.perturb_steps or args.detour_steps)):
+        raise ValueError(f"--hover-steps ({args.hover_steps}) must be >= 0, and it goes without --perturb-steps and "
+                         "--detour-steps (every episode is a hover demonstration).")
+    if args.hover_steps and (bad := [i.text for i in resolve_task(args.split) if i.verb in ("push", "pick")]):
+        raise ValueError(f"--hover-steps needs carries to a place; --split has {bad[:3]}{' ...' if len(bad) > 3 else ''}.")
     if args.episodes < 1 or args.shard_size < 1:
         raise ValueError(f"--episodes ({args.episodes}) and --shard-size ({args.shard_size}) must be >= 1.")
     if not 0 <= args.seed < 2**31:
@@ -274,6 +282,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--detour-latest", type=int, default=0,
                     help="with --detour-steps, detours in mid-episode: after 0..N expert steps (unrecorded; a held "
                          "block is carried along); 0 = from the start")
+    ap.add_argument("--hover-steps", type=int, default=0,
+                    help="hover demonstrations (for the world model): every episode is the expert lowering and "
+                         "releasing after the gripper held the block still over its goal for 1..N steps (unrecorded); "
+                         "carries only; 0 = none")
     ap.add_argument("--repo-id", default="local/robodreamer_tabletop")
     return ap
 

@@ -44,5 +44,9 @@ def test_a_short_paired_run_writes_both_sides_of_every_episode(tmp_path):
                                                                 (1001, {"instruction", "seed", "a", "b"})]
     assert report["a_values"] == {"plan_lookahead": 7} and report["b_overrides"] == {"plan_lookahead": 0}
     assert report["a"]["n"] == report["b"]["n"] == 2
+    other = script.main(["--checkpoint", str(REPO / "checkpoints" / "robodreamer_tabletop_cpu"),
+                         "--checkpoint-b", str(REPO / "checkpoints" / "monolithic_tabletop_cpu"),
+                         "--instructions", "move red block near blue block", "--max-steps", "2", "--out", str(out)])
+    assert other["checkpoint_b"].endswith("monolithic_tabletop_cpu") and other["b"]["n"] == 1
     with pytest.raises(SystemExit, match="not fields"):
         script.main(["--instructions", "move red block near blue block", "--set", "no_such_field=1", "--out", str(out)])

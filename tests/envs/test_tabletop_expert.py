@@ -120,3 +120,28 @@ def test_mid_episode_detours_carry_the_held_block_towards_a_wrong_one():
     with pytest.raises(ValueError, match="detour_latest must be >= 0"):
         record_expert(env, obs, detour_steps=3, rng=np.random.default_rng(0), detour_latest=-1)
     env.close()
+
+
+def test_hover_demonstrations_start_with_the_block_held_still_over_its_goal_and_end_placed():
+    """hover_steps: the recording starts after the gripper held the carried block still over its goal, so its first
+    state holds the block (lifted, over the goal) and the expert lowers, releases and succeeds from there."""
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+    from lerobot_robodreamer.envs.expert import record_expert
+
+    env = RoboDreamerTabletopEnv(task="put red block on blue block", image_size=32)
+    solved = 0
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        plain = len(record_expert(env, obs).actions)
+        obs, _ = env.reset(seed=seed)
+        episode = record_expert(env, obs, hover_steps=6, rng=np.random.default_rng(seed))
+        assert env.grasped is None and len(episode.actions) < plain / 2  # the carry is not in it
+        assert episode.actions[0][3] > 0 and min(a[3] for a in episode.actions) < 0  # it starts closed, then opens
+        solved += episode.success
+    assert solved >= 5, solved
+    with pytest.raises(ValueError, match="carry to a place"):
+        env.reset(seed=0, options={"instruction": "push red block near blue block"})
+        record_expert(env, env._obs(), hover_steps=3, rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="goes alone"):
+        record_expert(env, obs, hover_steps=3, detour_steps=2, rng=np.random.default_rng(0))
+    env.close()
