@@ -13,14 +13,16 @@ from __future__ import annotations
 
 import argparse
 import glob
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from safetensors.torch import load_file
 
 from lerobot_robodreamer.gripper_prior import constant_gripper_verbs, task_verb
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from checkpoint_files import config_file, normaliser_statistics, write_config_fields  # noqa: E402
 
 
 def dataset_verbs_and_gripper(root: Path) -> tuple[list[str | None], np.ndarray]:
@@ -38,14 +40,8 @@ def dataset_verbs_and_gripper(root: Path) -> tuple[list[str | None], np.ndarray]
 
 def action_statistics(checkpoint: Path) -> tuple[float, float]:
     """The mean and std of the gripper action that the checkpoint's post-processor un-normalises with."""
-    files = glob.glob(str(checkpoint / "policy_postprocessor_step_*_unnormalizer_processor.safetensors"))
-    if not files:
-        raise FileNotFoundError(f"{checkpoint} has no policy_postprocessor_step_*_unnormalizer_processor.safetensors: "
-                                "expected a saved LeRobot checkpoint (pretrained_model directory).")
-    stats = load_file(files[0])
-    if "action.mean" not in stats:
-        raise ValueError(f"{files[0]} has no action.mean: the checkpoint's actions are not MEAN_STD-normalised.")
-    return float(stats["action.mean"][-1]), float(stats["action.std"][-1])
+    mean, std = normaliser_statistics(checkpoint, "postprocessor", "action")
+    return float(mean[-1]), float(std[-1])
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -61,19 +57,13 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"{args.data}: {len(gripper)} steps; verbs with one gripper command: {raw or 'none'}")
     written = {}
     for checkpoint in args.checkpoints:
-        config_path = checkpoint / "config.json"
-        if not config_path.is_file():
-            raise FileNotFoundError(f"{config_path} does not exist: expected a saved policy directory.")
+        config_file(checkpoint)  # a policy directory, before any statistics are read
         mean, std = action_statistics(checkpoint)
         held = {verb: (value - mean) / std for verb, value in raw.items()}
-        config = json.loads(config_path.read_text())
-        config["held_gripper"] = held
         written[str(checkpoint)] = held
         print(f"{checkpoint}: held_gripper = {held}" + (" (dry run)" if args.dry_run else ""))
         if not args.dry_run:
-            tmp = config_path.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(config, indent=4) + "\n")
-            tmp.replace(config_path)  # whole or not at all
+            write_config_fields(checkpoint, {"held_gripper": held})
     return written
 
 

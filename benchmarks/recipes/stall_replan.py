@@ -14,14 +14,16 @@ from __future__ import annotations
 
 import argparse
 import glob
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from safetensors.torch import load_file
 
 from lerobot_robodreamer.stall import demonstration_stall_distance
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from checkpoint_files import config_file, normaliser_statistics, write_config_fields  # noqa: E402
 
 
 def dataset_episodes(root: Path) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -33,19 +35,6 @@ def dataset_episodes(root: Path) -> list[tuple[np.ndarray, np.ndarray]]:
                         for f in files], ignore_index=True).sort_values(["episode_index", "frame_index"])
     return [(np.stack(ep["observation.state"].to_numpy()), np.stack(ep["action"].to_numpy()))
             for _, ep in frames.groupby("episode_index", sort=True)]
-
-
-def normaliser_statistics(checkpoint: Path, processor: str, key: str) -> tuple[np.ndarray, np.ndarray]:
-    """The mean and std of feature `key` that the checkpoint's `processor` ("preprocessor" or "postprocessor")
-    normalises or un-normalises with."""
-    files = glob.glob(str(checkpoint / f"policy_{processor}_step_*_*normalizer_processor.safetensors"))
-    if not files:
-        raise FileNotFoundError(f"{checkpoint} has no policy_{processor}_step_*_normalizer_processor.safetensors: "
-                                "expected a saved LeRobot checkpoint (pretrained_model directory).")
-    stats = load_file(files[0])
-    if f"{key}.mean" not in stats:
-        raise ValueError(f"{files[0]} has no {key}.mean: the checkpoint's {key} is not MEAN_STD-normalised.")
-    return stats[f"{key}.mean"].double().numpy(), stats[f"{key}.std"].double().numpy()
 
 
 def stall_settings(episodes: list[tuple[np.ndarray, np.ndarray]], checkpoint: Path, steps: int) -> dict:
@@ -73,18 +62,12 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"{args.data}: {len(episodes)} episodes, {sum(len(s) for s, _ in episodes)} steps")
     written = {}
     for checkpoint in args.checkpoints:
-        config_path = checkpoint / "config.json"
-        if not config_path.is_file():
-            raise FileNotFoundError(f"{config_path} does not exist: expected a saved policy directory.")
+        config_file(checkpoint)  # a policy directory, before any statistics are read
         settings = stall_settings(episodes, checkpoint, args.steps)
         written[str(checkpoint)] = settings
         print(f"{checkpoint}: {settings}" + (" (dry run)" if args.dry_run else ""))
         if not args.dry_run:
-            config = json.loads(config_path.read_text())
-            config.update(settings)
-            tmp = config_path.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(config, indent=4) + "\n")
-            tmp.replace(config_path)  # whole or not at all
+            write_config_fields(checkpoint, settings)
     return written
 
 
