@@ -14,7 +14,9 @@ the variants' steps interleaved so that load drifts hit all alike. Measured, nev
 - ``latent_stage4``: the latent model with the shipped composed checkpoint's fourth-stage flags (grounding maps of
   the components' roles, shared, teacher-forced; the motion-weighted loss): what the shipped recipe trains today;
 - ``latent_stage4_one_component`` (not in the paper): the same with ``max_training_components=1``, one U-Net pass
-  per clip instead of the hybrid objective's ~1.35 on two-component instructions.
+  per clip instead of the hybrid objective's ~1.35 on two-component instructions;
+- ``latent_stage4_one_component_unfused``: the same with PyTorch's default AdamW path instead of the preset's fused
+  kernel (``optimizer_fused=false``; ``pixel_recipe`` trained that way), which the other variants use.
 
 Timings do not depend on the weights, so the autoencoder is untrained here. The result JSON records the CPU,
 the threads, the per-step times and each variant's clips/s relative to ``pixel_recipe``.
@@ -39,9 +41,10 @@ from lerobot.utils.constants import OBS_STATE
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_policy import CAMERA, make_policy, make_train_step, timed_interleaved  # noqa: E402
 
+# The old recipe trained with PyTorch's default AdamW path; every newer variant uses the preset's fused kernel.
 PIXEL_RECIPE = dict(image_size=32, plan_frames=4, frame_stride=8, replan_every=4, idm_backbone="small_cnn",
-                    train_parts=("world_model",))
-NEW_LAYOUT = dict(PIXEL_RECIPE, plan_frames=8, frame_stride=4)
+                    train_parts=("world_model",), optimizer_fused=False)
+NEW_LAYOUT = dict(PIXEL_RECIPE, plan_frames=8, frame_stride=4, optimizer_fused=True)
 LATENT = dict(NEW_LAYOUT, latent_world_model=True, unet_channels=(32, 64), attention_levels=(False, True))  # world_model_cpu.sh
 # benchmarks/recipes/stage4_flags.sh's STAGE4_FLAGS, with the composed model's --policy.grounding_shared=true
 STAGE4 = dict(LATENT, grounding_channels=4, grounding_target="roles", grounding_teacher_forcing=0.5,
@@ -54,6 +57,7 @@ VARIANTS = {
     "latent_cold": LATENT,
     "latent_stage4": STAGE4,
     "latent_stage4_one_component": dict(STAGE4, max_training_components=1),
+    "latent_stage4_one_component_unfused": dict(STAGE4, max_training_components=1, optimizer_fused=False),
 }
 
 

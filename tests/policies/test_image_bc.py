@@ -229,3 +229,29 @@ def test_config_without_state_or_camera_is_refused():
         make_policy(input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (4,))})
     with pytest.raises(ValueError, match="image_backbone"):
         ImageBCConfig(image_backbone="vit")
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_both_policies_build_adamw_with_the_fused_kernel_unless_told_not_to(fused):
+    """Image-BC gets the same optimizer as RoboDreamer (the baselines train alike); the update matches
+    PyTorch's default AdamW up to float rounding."""
+    import torch
+
+    from lerobot_policy_robodreamer import ImageBCConfig, RoboDreamerConfig
+
+    for cfg in (ImageBCConfig(optimizer_fused=fused), RoboDreamerConfig(optimizer_fused=fused)):
+        preset = cfg.get_optimizer_preset()
+        assert preset.type == "robodreamer_adamw" and preset.fused is fused
+        weights = torch.nn.Parameter(torch.randn(64, 8))
+        start = weights.detach().clone()
+        reference = torch.nn.Parameter(start.clone())
+        optimizer, plain = preset.build([weights]), torch.optim.AdamW([reference], lr=preset.lr, betas=preset.betas,
+                                                                      weight_decay=preset.weight_decay)
+        assert optimizer.param_groups[0]["fused"] is fused
+        for step in range(3):
+            grad = torch.randn(64, 8, generator=torch.Generator().manual_seed(step))
+            weights.grad, reference.grad = grad.clone(), grad.clone()
+            optimizer.step()
+            plain.step()
+        assert (weights - start).abs().max() > 1e-4  # it moved
+        torch.testing.assert_close(weights, reference, rtol=1e-5, atol=1e-6)

@@ -79,3 +79,33 @@ def test_a_second_stage_trains_only_the_inverse_dynamics_of_a_checkpoint(trained
 
         saved = json.loads((out / "checkpoints" / "000003" / "pretrained_model" / "config.json").read_text())
         assert saved["frame_stride"] == 1 and after["planner.inverse_dynamics.head.4.bias"].shape != before["planner.inverse_dynamics.head.4.bias"].shape
+
+
+@pytest.mark.slow
+def test_training_uses_fused_adamw_and_resumes_with_it(trained_checkpoint, tmp_path):
+    """The policy's optimizer preset is AdamW with the fused kernel (`robodreamer_adamw`): the run's
+    `train_config.json` names it, the saved optimizer state says fused, and LeRobot's own resume parses it
+    back (the plugin registers the type before lerobot-train reads the config) and trains on."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    saved = json.loads((trained_checkpoint / "train_config.json").read_text())
+    assert saved["optimizer"]["type"] == "robodreamer_adamw" and saved["optimizer"]["fused"] is True
+    groups = json.loads((trained_checkpoint.parent / "training_state" / "optimizer_param_groups.json").read_text())
+    assert groups and all(group["fused"] is True for group in groups)
+
+    run = tmp_path / "run"  # a copy: the resumed run writes into its own output_dir, not the shared fixture's
+    shutil.copytree(trained_checkpoint.parents[2], run, symlinks=True)
+    step = int(trained_checkpoint.parent.name)
+    config = run / "checkpoints" / trained_checkpoint.parent.name / "pretrained_model" / "train_config.json"
+    cmd = [str(Path(sys.executable).with_name("lerobot-train")), f"--config_path={config}", "--resume=true",
+           f"--output_dir={run}", f"--steps={step + 1}", f"--save_freq={step + 1}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=900)
+    assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-4000:])
+    resumed = run / "checkpoints" / f"{step + 1:06d}"
+    assert json.loads((resumed / "pretrained_model" / "train_config.json").read_text())["optimizer"]["type"] == "robodreamer_adamw"
+    assert all(group["fused"] is True for group in json.loads((resumed / "training_state" / "optimizer_param_groups.json").read_text()))
