@@ -41,12 +41,16 @@ def sibling(name: str):
 
 
 def parse_overrides(items: list[str]) -> dict:
-    """["key=value", ...] -> {key: value}, each value read as a Python literal (a bare word stays a string)."""
+    """["key=value", ...] -> {key: value}, each value read as a Python literal (a bare word stays a string);
+    `true` and `false` are booleans, as in LeRobot's `--policy.KEY=VALUE` flags."""
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise SystemExit(f"--set {item!r}: expected KEY=VALUE, e.g. --set stall_replan_steps=0")
+        if value.lower() in ("true", "false"):
+            out[key] = value.lower() == "true"
+            continue
         try:
             out[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):

@@ -44,3 +44,25 @@ def test_bench_policy_quick_writes_every_key(tmp_path):
     paper = result["paper"]
     assert {"config", "parameters", "parameters_full_width", "plan_latency_ms", "flops", "training"} <= paper.keys()
     assert {"batched", "sequential", "extrapolated"} <= paper["plan_latency_ms"].keys()
+
+
+def test_world_model_throughput_records_each_variant_against_the_old_recipe(tmp_path):
+    """bench_world_model_throughput.py: every variant's step times and clips/s relative to pixel_recipe, with the
+    config it ran; the old recipe keeps PyTorch's default AdamW path, the unfused row says so, the others fuse."""
+    out = tmp_path / "throughput.json"
+    script = BENCH.with_name("bench_world_model_throughput.py")
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    run = subprocess.run([sys.executable, str(script), "--batch-size", "2", "--repeats", "1", "--variants",
+                          "pixel_recipe,latent_stage4_one_component,latent_stage4_one_component_unfused",
+                          "--output", str(out)], env=env, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    result = json.loads(out.read_text())
+    variants = result["variants"]
+    assert set(variants) == {"pixel_recipe", "latent_stage4_one_component", "latent_stage4_one_component_unfused"}
+    assert variants["pixel_recipe"]["clips_per_s_vs_pixel_recipe"] == 1.0
+    for v in variants.values():
+        assert len(v["step_s"]) == 1 and v["clips_per_s"] > 0 and v["frames_per_clip"] in (5, 9)
+    assert variants["pixel_recipe"]["config"]["optimizer_fused"] is False
+    assert variants["latent_stage4_one_component"]["config"]["optimizer_fused"] is True
+    assert variants["latent_stage4_one_component_unfused"]["config"]["optimizer_fused"] is False
+    assert variants["latent_stage4_one_component"]["config"]["max_training_components"] == 1

@@ -29,6 +29,8 @@ def test_overrides_are_literals_and_bad_ones_are_named():
     script = load_script()
     assert script.parse_overrides(["stall_replan_steps=8", "plan_lookahead=0", "composition=monolithic"]) == \
         {"stall_replan_steps": 8, "plan_lookahead": 0, "composition": "monolithic"}
+    assert script.parse_overrides(["track_plan=true", "batched_guidance=False", "guidance_scale=2.5"]) == \
+        {"track_plan": True, "batched_guidance": False, "guidance_scale": 2.5}  # LeRobot's spelling of booleans too
     with pytest.raises(SystemExit, match="KEY=VALUE"):
         script.parse_overrides(["stall_replan_steps"])
 
