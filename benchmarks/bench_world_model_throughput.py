@@ -16,7 +16,9 @@ the variants' steps interleaved so that load drifts hit all alike. Measured, nev
 - ``latent_stage4_one_component`` (not in the paper): the same with ``max_training_components=1``, one U-Net pass
   per clip instead of the hybrid objective's ~1.35 on two-component instructions;
 - ``latent_stage4_one_component_unfused``: the same with PyTorch's default AdamW path instead of the preset's fused
-  kernel (``optimizer_fused=false``; ``pixel_recipe`` trained that way), which the other variants use.
+  kernel (``optimizer_fused=false``; ``pixel_recipe`` trained that way), which the other variants use;
+- ``latent_stage4_one_component_b32``: the one-component stage at batch 32 whatever ``--batch-size`` says (its
+  per-step costs shared by twice the clips).
 
 Timings do not depend on the weights, so the autoencoder is untrained here. The result JSON records the CPU,
 the threads, the per-step times and each variant's clips/s relative to ``pixel_recipe``.
@@ -58,7 +60,10 @@ VARIANTS = {
     "latent_stage4": STAGE4,
     "latent_stage4_one_component": dict(STAGE4, max_training_components=1),
     "latent_stage4_one_component_unfused": dict(STAGE4, max_training_components=1, optimizer_fused=False),
+    "latent_stage4_one_component_b32": dict(STAGE4, max_training_components=1),
 }
+# variants whose step takes another batch than --batch-size (clips/s is per clip, so they compare all the same)
+VARIANT_BATCH = {"latent_stage4_one_component_b32": 32}
 
 
 def build_step(name: str, batch_size: int, latent_unet: tuple[int, ...] | None = None):
@@ -105,7 +110,8 @@ def main(argv: list[str] | None = None) -> dict:
     if unknown:
         p.error(f"unknown variants {unknown}; choose from {list(VARIANTS)}")
     torch.set_num_threads(args.threads)
-    built = {name: build_step(name, args.batch_size, args.latent_unet_channels) for name in names}
+    batch = {name: VARIANT_BATCH.get(name, args.batch_size) for name in names}
+    built = {name: build_step(name, batch[name], args.latent_unet_channels) for name in names}
     times = timed_interleaved({name: step for name, (_, step) in built.items()}, args.repeats, warmup=1)
     result = {"cpu": cpu_model(), "threads": args.threads, "batch_size": args.batch_size, "repeats": args.repeats,
               "variants": {}}
@@ -115,8 +121,8 @@ def main(argv: list[str] | None = None) -> dict:
         result["variants"][name] = {
             "config": {k: list(getattr(cfg, k)) if isinstance(v, tuple) else getattr(cfg, k) for k, v in VARIANTS[name].items()},
             "unet_parameters": sum(p.numel() for p in policy.planner.world_model.denoiser.unet.parameters()),
-            "frames_per_clip": cfg.plan_frames + 1,
-            "step_s_median": median, "clips_per_s": args.batch_size / median, "step_s": times[name],
+            "frames_per_clip": cfg.plan_frames + 1, "batch_size": batch[name],
+            "step_s_median": median, "clips_per_s": batch[name] / median, "step_s": times[name],
         }
     if "pixel_recipe" in result["variants"]:
         base = result["variants"]["pixel_recipe"]["clips_per_s"]

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The closed loop's sampler and re-plan settings read paired (session 29): the earlier sweeps (guidance_shipped/,
+# replan_sweep/, lookahead/) were read through lerobot-eval, whose single random stream moves a set by +-5 episodes
+# between runs of one checkpoint. Here each setting (B) runs against the shipped checkpoint as it is (A) with
+# benchmarks/tabletop_paired_loop.py: the same episodes (every instruction, 3 episodes, seeds from SEED, default
+# 1000) and the same per-episode plan noise, one set per core -> <name>_<set>.json (SEED=1000) or
+# <name>_seed<SEED>_<set>.json. ~5 min a setting on two cores.
+# CHECKPOINT (default the shipped composed one); SETTINGS picks names from the list below (default all).
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+BIN=.venv/bin
+R=benchmarks/results/loop_paired
+CHECKPOINT=${CHECKPOINT:-checkpoints/robodreamer_tabletop_cpu}
+SEED=${SEED:-1000}
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
+declare -A FLAGS=(
+  [guidance2]="--set guidance_scale=2.0"
+  [guidance4]="--set guidance_scale=4.0"
+  [replan16]="--set replan_every=16"
+  [ddim20]="--set num_inference_steps=20"
+  [lookahead5]="--set plan_lookahead=5"
+  [raw_weights]="--set sample_with_ema=false"
+)
+suffix=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
+for name in ${SETTINGS:-guidance2 guidance4 replan16 ddim20 lookahead5 raw_weights}; do
+  [ -n "${FLAGS[$name]:-}" ] || { echo "unknown setting $name: choose from ${!FLAGS[*]}" >&2; exit 2; }
+  core=0
+  for set in test_seen test_unseen; do
+    # shellcheck disable=SC2086  # FLAGS holds a list of flags
+    taskset -c $core $BIN/python benchmarks/tabletop_paired_loop.py --checkpoint "$CHECKPOINT" --instructions $set \
+      --episodes-per-instruction 3 --seed "$SEED" ${FLAGS[$name]} --out "$R/${name}${suffix}_$set.json" \
+      > "outputs/loop_paired_${name}${suffix}_$set.log" 2>&1 &
+    core=$((1 - core))
+  done
+  wait
+done
