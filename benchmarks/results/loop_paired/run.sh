@@ -5,16 +5,21 @@
 # benchmarks/tabletop_paired_loop.py: the same episodes (every instruction, 3 episodes, seeds from SEED, default
 # 1000) and the same per-episode plan noise, one set per core -> <name>_<set>.json (SEED=1000) or
 # <name>_seed<SEED>_<set>.json. ~5 min a setting on two cores.
-# CHECKPOINT (default the shipped composed one); SETTINGS picks names from the list below (default all).
+# CHECKPOINT (default the shipped composed one) with TAG, the files' prefix for another checkpoint (e.g. TAG=monolithic_
+# -> monolithic_<name>_<set>.json); SETTINGS picks names from the list below (default all).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 BIN=.venv/bin
 R=benchmarks/results/loop_paired
 CHECKPOINT=${CHECKPOINT:-checkpoints/robodreamer_tabletop_cpu}
 SEED=${SEED:-1000}
+TAG=${TAG:-}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
 declare -A FLAGS=(
+  [guidance1]="--set guidance_scale=1.0"
+  [guidance1_5]="--set guidance_scale=1.5"
   [guidance2]="--set guidance_scale=2.0"
+  [guidance2_5]="--set guidance_scale=2.5"
   [guidance4]="--set guidance_scale=4.0"
   [replan16]="--set replan_every=16"
   [ddim20]="--set num_inference_steps=20"
@@ -22,14 +27,14 @@ declare -A FLAGS=(
   [raw_weights]="--set sample_with_ema=false"
 )
 suffix=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
-for name in ${SETTINGS:-guidance2 guidance4 replan16 ddim20 lookahead5 raw_weights}; do
+for name in ${SETTINGS:-guidance1 guidance1_5 guidance2 guidance2_5 guidance4 replan16 ddim20 lookahead5 raw_weights}; do
   [ -n "${FLAGS[$name]:-}" ] || { echo "unknown setting $name: choose from ${!FLAGS[*]}" >&2; exit 2; }
   core=0
   for set in test_seen test_unseen; do
     # shellcheck disable=SC2086  # FLAGS holds a list of flags
     taskset -c $core $BIN/python benchmarks/tabletop_paired_loop.py --checkpoint "$CHECKPOINT" --instructions $set \
-      --episodes-per-instruction 3 --seed "$SEED" ${FLAGS[$name]} --out "$R/${name}${suffix}_$set.json" \
-      > "outputs/loop_paired_${name}${suffix}_$set.log" 2>&1 &
+      --episodes-per-instruction 3 --seed "$SEED" ${FLAGS[$name]} --out "$R/${TAG}${name}${suffix}_$set.json" \
+      > "outputs/loop_paired_${TAG}${name}${suffix}_$set.log" 2>&1 &
     core=$((1 - core))
   done
   wait
