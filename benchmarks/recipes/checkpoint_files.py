@@ -1,9 +1,17 @@
 """A saved LeRobot policy checkpoint's files, for the recipes that read a setting off the demonstrations and write it
 into checkpoints' configs (gripper_prior.py, stall_replan.py): the normaliser statistics the checkpoint's processors
-use, and an atomic update of its config.json."""
+use, and an atomic update of its config.json.
+
+As a command, it sets fields of checkpoints' configs (a shipped loop setting, e.g. the guidance scale):
+
+    python benchmarks/recipes/checkpoint_files.py CHECKPOINT [CHECKPOINT ...] --set guidance_scale=2.0
+
+Each value is read as JSON (``true``, ``2.0``, ``[1, 2]``; anything else stays a string), and a key the config
+does not already hold is refused, so a misspelt field cannot be written silently."""
 
 from __future__ import annotations
 
+import argparse
 import glob
 import json
 from pathlib import Path
@@ -42,3 +50,35 @@ def write_config_fields(checkpoint: Path, fields: dict) -> None:
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(config, indent=4) + "\n")
     tmp.replace(path)
+
+
+def parse_fields(items: list[str], config: dict) -> dict:
+    """["key=value", ...] -> {key: value}, each value a JSON literal; keys must already be in `config`."""
+    fields = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE, e.g. --set guidance_scale=2.0")
+        if key not in config:
+            raise SystemExit(f"--set {item!r}: the config has no field {key!r} (expected one of its keys, e.g. "
+                             "guidance_scale, replan_every, plan_lookahead).")
+        try:
+            fields[key] = json.loads(value)
+        except json.JSONDecodeError:
+            fields[key] = value
+    return fields
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description="Set fields of saved checkpoints' config.json (atomically).")
+    p.add_argument("checkpoints", nargs="+", type=Path)
+    p.add_argument("--set", dest="fields", action="append", required=True, metavar="KEY=VALUE")
+    args = p.parse_args(argv)
+    updates = [(c, parse_fields(args.fields, json.loads(config_file(c).read_text()))) for c in args.checkpoints]
+    for checkpoint, fields in updates:  # every checkpoint checked before any is written
+        write_config_fields(checkpoint, fields)
+        print(f"{checkpoint}: " + ", ".join(f"{k} = {v!r}" for k, v in fields.items()))
+
+
+if __name__ == "__main__":
+    main()
