@@ -28,3 +28,30 @@ for set in test_unseen test_seen; do
   core=$((1 - core))
 done
 wait
+# the three training seeds pooled, against the same seeds at guidance 3 (gripper_prior/run_seeds.sh) -> summary_monolithic_w2.json
+$BIN/python - <<'PY'
+import json
+from pathlib import Path
+
+R, G = Path("benchmarks/results/loop_paired"), Path("benchmarks/results/gripper_prior")
+def count(paths, split):
+    for path in paths:
+        report = json.loads(Path(path).read_text())
+        if split in report:
+            return report[split]["success"]["successes"], report[split]["success"]["n"]
+    raise SystemExit(f"no {split} in {paths}")
+rows = {
+    "guidance_2": {0: ["benchmarks/results/full_eval_monolithic_tabletop_cpu.json"], 1: [R / "full_eval_monolithic_seed1_w2.json"],
+                   2: [R / "full_eval_monolithic_seed2_w2_test_unseen.json", R / "full_eval_monolithic_seed2_w2_test_seen.json"]},
+    "guidance_3": {0: [G / "full_eval_monolithic_held_gripper.json"], 1: [G / "full_eval_monolithic_seed1_held_gripper.json"],
+                   2: [G / "full_eval_monolithic_seed2_held_gripper.json"]},
+}
+summary = {}
+for name, seeds in rows.items():
+    summary[name] = {}
+    for split in ("test_unseen", "test_seen"):
+        per_seed = {seed: count(paths, split) for seed, paths in seeds.items()}
+        summary[name][split] = {"per_seed": per_seed, "pooled": [sum(k for k, _ in per_seed.values()), sum(n for _, n in per_seed.values())]}
+(R / "summary_monolithic_w2.json").write_text(json.dumps(summary, indent=2) + "\n")
+print(json.dumps({k: {s: v[s]["pooled"] for s in v} for k, v in summary.items()}))
+PY
