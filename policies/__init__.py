@@ -6,6 +6,7 @@ this package registers, as side effects:
 - the policy config `robodreamer_image_bc` (`--policy.type=robodreamer_image_bc`), the paper's Image-BC
   baseline (image + instruction + state -> an action chunk; LeRobot's default processors, no own steps),
 - the processor step `robodreamer_parse_task` (saved pipelines name their steps by registry name),
+- the optimizer config `robodreamer_adamw` (both policies' preset: LeRobot's AdamW with PyTorch's fused kernel),
 - the environment `robodreamer_tabletop` (`--env.type=robodreamer_tabletop`).
 
 It also shortens the warning LeRobot logs where torchcodec cannot load (no system FFmpeg) to one line
