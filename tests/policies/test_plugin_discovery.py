@@ -11,6 +11,7 @@ assert "lerobot_policy_robodreamer" not in sys.modules
 register_third_party_plugins()
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
+from lerobot.optim import OptimizerConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.processor.pipeline import ProcessorStepRegistry
 cfg_cls = PreTrainedConfig.get_choice_class("robodreamer")
@@ -19,6 +20,7 @@ out = {
     "policy": get_policy_class("robodreamer").__name__,
     "step": "robodreamer_parse_task" in ProcessorStepRegistry.list(),
     "envs": sorted(EnvConfig.get_known_choices()),
+    "optimizers": sorted(OptimizerConfig.get_known_choices()),
 }
 print("RESULT" + json.dumps(out))
 """
@@ -32,3 +34,4 @@ def test_plugin_is_discovered_in_a_fresh_process(tmp_path):
     assert result["policy"] == "RoboDreamerPolicy"
     assert result["step"] is True
     assert "robodreamer_tabletop" in result["envs"]
+    assert "robodreamer_adamw" in result["optimizers"]  # the preset's type, which a resumed run's config names
