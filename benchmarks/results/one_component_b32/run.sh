@@ -36,15 +36,10 @@ if [ "${PAIRED:-0}" = 1 ]; then
   for s in 0 1; do
     copy=outputs/gp/one_b32_s$s
     rm -rf "$copy" && cp -r "$(ckpt "$s")" "$copy"
-    # the shipped composed checkpoint's loop and gripper prior, on the copy's config
-    $BIN/python - "$copy/config.json" checkpoints/robodreamer_tabletop_cpu/config.json <<'PY'
-import json, sys
-copy, shipped = sys.argv[1:]
-config, ship = json.load(open(copy)), json.load(open(shipped))
-for key in ("track_plan", "replan_every", "plan_lookahead", "held_gripper"):
-    config[key] = ship[key]
-json.dump(config, open(copy, "w"), indent=4)
-PY
+    # the shipped composed checkpoint's loop (SHIPPED_LOOP) and gripper prior, on the copy's config
+    held=$($BIN/python -c "import json; print(json.dumps(json.load(open('checkpoints/robodreamer_tabletop_cpu/config.json'))['held_gripper']))")
+    $BIN/python benchmarks/recipes/checkpoint_files.py "$copy" --set track_plan=true --set replan_every=32 \
+      --set plan_lookahead=7 --set "held_gripper=$held"
     core=0
     for set in test_seen test_unseen; do
       taskset -c $core $BIN/python benchmarks/tabletop_paired_loop.py --checkpoint checkpoints/robodreamer_tabletop_cpu \
