@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The monolithic baseline at guidance scale 2 (session 29). Read paired (run.sh), guidance 2 instead of 3 gains the
 # shipped monolithic checkpoint 48 -> 56 and 33 -> 44 of 96 seen (seeds from 1000 and 2000: 31 episodes gained, 12 lost)
-# and leaves unseen level (33 -> 42, 37 -> 34: 24 / 18), while the composed one is level on both (seen 32 / 30 over
-# two episode ranges and a second training seed). So the baseline gets its better sampler:
+# and leaves unseen level (33 -> 42, 37 -> 34: 24 / 18), while the composed one is level on both (seen 42 / 40 over
+# two episode ranges and two more training seeds). So the baseline gets its better sampler:
 #   1. guidance_scale = 2.0 in checkpoints/monolithic_tabletop_cpu/config.json;
 #   2. its full lerobot-eval, as the README's rows are made -> benchmarks/results/full_eval_monolithic_tabletop_cpu.json;
 #   3. the fourth stage's training seeds 1 and 2 (outputs/gp/monolithic_seed{1,2}, gripper_prior/run_seeds.sh) the
