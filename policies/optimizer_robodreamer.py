@@ -1,9 +1,10 @@
 """The optimizer preset of both plugin policies: LeRobot's AdamW with PyTorch's fused kernel (not in the paper).
 
 LeRobot's `AdamWConfig` builds `torch.optim.AdamW` with its default implementation, which on the CPU is a loop
-over the parameter tensors: about 17 ms a step for the ~260 tensors of the CPU recipe's policy, 4 % of a latent
-world-model step at one thread. The fused kernel does the same update in one pass (about 3 ms;
-`benchmarks/bench_world_model_throughput.py` times both). Same maths, so only float rounding differs.
+over the parameter tensors: about 17 ms a step for the ~260 tensors of the CPU recipe's policy at one thread, against
+about 3 ms for the fused kernel, which does the same update in one pass (a scratch timing of the optimizer alone;
+`benchmarks/bench_world_model_throughput.py`'s `_unfused` row times the whole step without it). Same maths, so only
+float rounding differs.
 
 Registered as ``--optimizer.type=robodreamer_adamw``; a training run's `train_config.json` names it, and LeRobot's
 CLIs import this plugin before they parse one, so resuming finds it.
