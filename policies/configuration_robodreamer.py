@@ -304,7 +304,7 @@ class RoboDreamerConfig(PreTrainedConfig):
     optimizer_betas: tuple[float, float] = (0.9, 0.999)
     optimizer_weight_decay: float = 0.0
     optimizer_grad_clip_norm: float = 1.0
-    # AdamW's fused kernel (not in the paper): the same update, ~4 % of a CPU world-model step faster
+    # AdamW's fused kernel (not in the paper): the same update, a CPU world-model step 2-3 % faster
     optimizer_fused: bool = True
     scheduler_name: str = "cosine"
     scheduler_warmup_steps: int = 100
