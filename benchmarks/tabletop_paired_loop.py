@@ -20,7 +20,6 @@ McNemar (sign-test) p-value over the discordant episodes, and every episode's ou
 from __future__ import annotations
 
 import argparse
-import ast
 import importlib.util
 import json
 import shlex
@@ -41,21 +40,12 @@ def sibling(name: str):
 
 
 def parse_overrides(items: list[str]) -> dict:
-    """["key=value", ...] -> {key: value}, each value read as a Python literal (a bare word stays a string);
-    `true` and `false` are booleans, as in LeRobot's `--policy.KEY=VALUE` flags."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE, e.g. --set stall_replan_steps=0")
-        if value.lower() in ("true", "false"):
-            out[key] = value.lower() == "true"
-            continue
-        try:
-            out[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            out[key] = value
-    return out
+    """["key=value", ...] -> {key: value}: the recipes' reader of config fields (checkpoint_files.parse_fields), so
+    `true` is a boolean as in LeRobot's flags and a bare word stays a string; B's config checks the keys later."""
+    spec = importlib.util.spec_from_file_location("checkpoint_files", REPO / "benchmarks" / "recipes" / "checkpoint_files.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.parse_fields(items)
 
 
 def mcnemar_p(gained: int, lost: int) -> float:

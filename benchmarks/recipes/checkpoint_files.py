@@ -6,12 +6,14 @@ As a command, it sets fields of checkpoints' configs (a shipped loop setting, e.
 
     python benchmarks/recipes/checkpoint_files.py CHECKPOINT [CHECKPOINT ...] --set guidance_scale=2.0
 
-Each value is read as JSON (``true``, ``2.0``, ``[1, 2]``; anything else stays a string), and a key the config
-does not already hold is refused, so a misspelt field cannot be written silently."""
+Each value is a literal (``true``/``false``/``null`` as LeRobot's flags and JSON spell them, ``2.0``, ``[1, 2]``,
+``{"push": 0.7}``; anything else stays a string), and a key the config does not already hold is refused, so a
+misspelt field cannot be written silently. `benchmarks/tabletop_paired_loop.py --set` reads its values the same way."""
 
 from __future__ import annotations
 
 import argparse
+import ast
 import glob
 import json
 from pathlib import Path
@@ -52,19 +54,24 @@ def write_config_fields(checkpoint: Path, fields: dict) -> None:
     tmp.replace(path)
 
 
-def parse_fields(items: list[str], config: dict) -> dict:
-    """["key=value", ...] -> {key: value}, each value a JSON literal; keys must already be in `config`."""
+def parse_fields(items: list[str], known=None) -> dict:
+    """["key=value", ...] -> {key: value}, each value a literal (`true`, `false` and `null` as in JSON; a bare word
+    stays a string). With `known` (e.g. a config dict), a key not in it is refused."""
+    literals = {"true": True, "false": False, "null": None}
     fields = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise SystemExit(f"--set {item!r}: expected KEY=VALUE, e.g. --set guidance_scale=2.0")
-        if key not in config:
+        if known is not None and key not in known:
             raise SystemExit(f"--set {item!r}: the config has no field {key!r} (expected one of its keys, e.g. "
                              "guidance_scale, replan_every, plan_lookahead).")
+        if value.lower() in literals:
+            fields[key] = literals[value.lower()]
+            continue
         try:
-            fields[key] = json.loads(value)
-        except json.JSONDecodeError:
+            fields[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
             fields[key] = value
     return fields
 

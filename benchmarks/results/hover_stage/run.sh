@@ -42,14 +42,7 @@ for m in ${PAIRED:-$METHODS}; do
   copy=outputs/gp/hover_$m
   rm -rf "$copy" && cp -r "$run/train/checkpoints/000700/pretrained_model" "$copy"
   $BIN/python benchmarks/recipes/gripper_prior.py $DATA "$copy"
-  # the shipped closed loop (the training checkpoint's config still has the training loop)
-  $BIN/python - "$copy/config.json" <<'PY'
-import json, sys
-path = sys.argv[1]
-config = json.load(open(path))
-config.update(track_plan=True, replan_every=32, plan_lookahead=7)  # SHIPPED_LOOP (stage4_flags.sh)
-json.dump(config, open(path, "w"), indent=4)
-PY
+  ship_loop "$copy"  # the shipped closed loop (the training checkpoint's config still has the training loop)
   core=0
   for set in test_seen test_unseen; do
     taskset -c $core $BIN/python benchmarks/tabletop_paired_loop.py --checkpoint $shipped --checkpoint-b "$copy" \

@@ -10,16 +10,12 @@ BIN=.venv/bin
 R=benchmarks/results/one_component
 SEED=${SEED:-0}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
 NAME=one_component_seed$SEED; [ "${HYBRID:-0}" = 1 ] && NAME=composed_seed$SEED
 copy=outputs/gp/${NAME}_shipped_loop
 rm -rf $copy && cp -r outputs/gp/$NAME $copy
-$BIN/python - "$copy/config.json" <<'PY'
-import json, sys
-path = sys.argv[1]
-config = json.load(open(path))
-config.update(track_plan=True, replan_every=32, plan_lookahead=7)  # SHIPPED_LOOP (stage4_flags.sh)
-json.dump(config, open(path, "w"), indent=4)
-PY
+ship_loop "$copy"
 core=0
 for set in test_seen test_unseen; do
   taskset -c $core $BIN/python benchmarks/tabletop_paired_loop.py --checkpoint checkpoints/robodreamer_tabletop_cpu \

@@ -38,8 +38,8 @@ if [ "${PAIRED:-0}" = 1 ]; then
     rm -rf "$copy" && cp -r "$(ckpt "$s")" "$copy"
     # the shipped composed checkpoint's loop (SHIPPED_LOOP) and gripper prior, on the copy's config
     held=$($BIN/python -c "import json; print(json.dumps(json.load(open('checkpoints/robodreamer_tabletop_cpu/config.json'))['held_gripper']))")
-    $BIN/python benchmarks/recipes/checkpoint_files.py "$copy" --set track_plan=true --set replan_every=32 \
-      --set plan_lookahead=7 --set "held_gripper=$held"
+    ship_loop "$copy"
+    $BIN/python benchmarks/recipes/checkpoint_files.py "$copy" --set "held_gripper=$held"
     core=0
     for set in test_seen test_unseen; do
       taskset -c $core $BIN/python benchmarks/tabletop_paired_loop.py --checkpoint checkpoints/robodreamer_tabletop_cpu \
