@@ -73,6 +73,25 @@ def departure_and_arrival_maps(future: Tensor, first_frame: Tensor, size: int) -
     return maps[0], maps[1]
 
 
+def map_agreement(videos: Tensor, first_frame: Tensor, canvas: Tensor) -> Tensor:
+    """How well each sampled plan moves what its grounding canvas points at: ``(N, B)``, higher is better.
+
+    videos ``(N, B, C, T, H, W)``: N plans per row, pixels in [-1, 1]; first_frame ``(B, C, H, W)``; canvas
+    ``(B, 2, h, w)`` in [0, 1]: the model's own departure and arrival maps from the current frame and the
+    instruction (`VideoWorldModel.grounding_canvas`). Each plan's own departure and arrival maps
+    (`departure_and_arrival_maps`) weight the canvas: the score is the canvas' mean probability over where the
+    plan takes an object from and puts one, so a plan that moves the named block to the named place scores
+    near 1 and one that moves another block, or nothing, low. Not in the paper: plan selection (``plan_select``).
+    """
+    n, b = videos.shape[:2]
+    flat = videos.reshape(n * b, *videos.shape[2:])
+    departure, arrival = departure_and_arrival_maps(flat, first_frame.repeat(n, 1, 1, 1), canvas.shape[-1])
+    plan_maps = torch.cat([departure, arrival], dim=1)  # (N*B, 2, h, w), sample-major rows
+    weights = plan_maps.flatten(1)
+    agreement = (canvas.repeat(n, 1, 1, 1).flatten(1) * weights).sum(1) / weights.sum(1).clamp(min=1e-6)
+    return agreement.view(n, b)
+
+
 ROLES = ("whole", "departure", "arrival")
 
 

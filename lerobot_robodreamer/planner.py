@@ -15,6 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from lerobot_robodreamer.grounding import map_agreement
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
 from lerobot_robodreamer.world_model import VideoWorldModel
 
@@ -159,12 +160,14 @@ class RoboDreamerPlanner(nn.Module):
     def plan(self, frame: Tensor, state: Tensor, instructions: list[str], components: list[list[str]],
              num_actions: int, num_frames: int, num_inference_steps: int, guidance_scale: float,
              generator: torch.Generator | None = None, noise: Tensor | None = None, use_ema: bool = True,
-             batched: bool = True, samples: int = 1, **condition_kwargs) -> tuple[Tensor, Tensor, Tensor | None]:
+             batched: bool = True, samples: int = 1, select: str = "medoid", **condition_kwargs) -> tuple[Tensor, Tensor, Tensor | None]:
         """frame (B, C, H, W) in [-1, 1], state (B, S) -> actions (B, num_actions, A), plan (B, C, T, H, W), and
         the planned states (B, T, S) of a world model that plans them (None otherwise).
 
         condition_kwargs: ``goals`` / ``use_language`` of `VideoWorldModel.sample` (multimodal components).
-        samples > 1: imagine that many plans per row in one batch and keep each row's `medoid_plan`.
+        samples > 1: imagine that many plans per row in one batch and keep one per row, by `select`: "medoid"
+        (`medoid_index`, the plan the others agree with) or "grounding" (the plan that best moves what the
+        world model's own grounding canvas points at, `grounding.map_agreement`).
         """
         plans_states = self.world_model.state_channels > 0
         if plans_states:
@@ -188,7 +191,14 @@ class RoboDreamerPlanner(nn.Module):
                                              use_ema=use_ema, batched=batched, **condition_kwargs)
             if plans_states:
                 videos, planned_states = videos
-            best = medoid_index(videos.reshape(samples, b, *videos.shape[1:]))  # (B,)
+            videos_by_sample = videos.reshape(samples, b, *videos.shape[1:])
+            if select == "grounding":
+                canvas = self.world_model.grounding_canvas(frame, instructions, components, use_ema=use_ema)
+                best = map_agreement(videos_by_sample, frame, canvas).argmax(0)  # (B,)
+            elif select == "medoid":
+                best = medoid_index(videos_by_sample)  # (B,)
+            else:
+                raise ValueError(f"select must be 'medoid' or 'grounding': got {select!r}.")
             rows = best * b + torch.arange(b, device=best.device)  # sample-major
             video = videos[rows]
             planned_states = None if planned_states is None else planned_states[rows]

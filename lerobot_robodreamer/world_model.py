@@ -336,6 +336,22 @@ class VideoWorldModel(nn.Module):
         probability = maps[:, :, :k].sigmoid() * is_language[:, :, None, None, None].to(maps.dtype)
         return torch.cat([probability, maps[:, :, k:]], dim=2)
 
+    @torch.no_grad()
+    def grounding_canvas(self, frame: Tensor, instructions: list[str], components: list[list[str]],
+                         use_ema: bool = True) -> Tensor:
+        """Where the instruction says an object leaves and arrives: ``(B, 2, h, w)`` probabilities, channel 0 the
+        departure and channel 1 the arrival, the maximum over the sampled language slots (what `shared_canvas`
+        shows the U-Net). frame: the current frame ``(B, 3, H, W)`` in pixels, [-1, 1]. Needs
+        ``grounding_target="roles"``, whose first two channels have those meanings."""
+        if not self.has_grounding or self.grounding_target != "roles":
+            raise ValueError("grounding_canvas needs a world model with grounding maps and grounding_target='roles'; "
+                             f"this one has grounding={self.has_grounding}, grounding_target={self.grounding_target!r}.")
+        conditions = self.sampling_conditions(instructions, components)
+        tokens, mask = self.encode_conditions(conditions, use_ema=use_ema)
+        maps = self.grounding_maps(conditions, tokens, mask, frame, use_ema=use_ema)[:, :, :2]  # (B, S, 2, h, w)
+        is_language = language_slots(conditions, maps.shape[1], maps.device)[:, :, None, None, None]
+        return torch.where(is_language, maps.sigmoid(), torch.zeros_like(maps)).amax(1)
+
     @staticmethod
     def shared_canvas(maps: Tensor, condition_lists: list[list[Condition]]) -> Tensor:
         """``(B, S, G, h, w)`` -> the same shape, every language slot of a row holding the row's canvas: the

@@ -260,9 +260,14 @@ class RoboDreamerConfig(PreTrainedConfig):
     # state of the re-plan. True: every `frame_stride` steps the inverse dynamics reads (the *real* current
     # frame and state, the plan's next frame), so the loop follows one imagined plan and corrects its own drift.
     track_plan: bool = False
-    # Not in the paper: imagine this many plans at every re-plan (one batch) and follow the medoid, the plan the
-    # others agree with most (`planner.medoid_plan`). 1 = one plan, as in the paper.
+    # Not in the paper: imagine this many plans at every re-plan (one batch) and follow one of them, chosen by
+    # `plan_select`. 1 = one plan, as in the paper.
     plan_samples: int = 1
+    # Not in the paper, with plan_samples > 1: "medoid" follows the plan the others agree with most
+    # (`planner.medoid_index`); "grounding" the plan that best moves what the world model's own grounding maps point
+    # at, from where the verb phrase's map says the object is to where the relation's map says it goes
+    # (`grounding.map_agreement`; needs grounding_target="roles").
+    plan_select: str = "medoid"
     # Not in the paper, with track_plan: the inverse dynamics reads the plan frame this many frames beyond the next
     # one (capped at the plan's last frame), a subgoal further ahead. 0 = the next frame. Train the IDM with
     # idm_goal_gap > plan_lookahead for it.
@@ -375,6 +380,12 @@ class RoboDreamerConfig(PreTrainedConfig):
         if self.plan_samples < 1 or (self.plan_samples > 1 and self.plan_noise == "episode"):
             raise ValueError(f"plan_samples must be >= 1, and 1 with plan_noise='episode' (whose one noise would give "
                              f"identical samples). Got {self.plan_samples=}, {self.plan_noise=!r}.")
+        if self.plan_select not in ("medoid", "grounding"):
+            raise ValueError(f"plan_select must be 'medoid' or 'grounding'. Got {self.plan_select=!r}.")
+        if self.plan_select == "grounding" and (self.grounding_target != "roles" or self.grounding_channels < 2):
+            raise ValueError(f"plan_select='grounding' scores plans with the departure and arrival maps of "
+                             f"grounding_target='roles'. Got {self.grounding_target=!r} "
+                             f"with {self.grounding_channels=}.")
         self.train_parts = _str_tuple(self.train_parts)
         if not self.train_parts or any(p not in TRAIN_PART_CHOICES for p in self.train_parts):
             raise ValueError(f"train_parts must be a non-empty subset of {TRAIN_PART_CHOICES}. Got {self.train_parts=}.")

@@ -158,7 +158,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             frame, state, tasks, components,
             num_actions=num_actions, num_frames=cfg.plan_frames,
             num_inference_steps=cfg.num_inference_steps, guidance_scale=cfg.guidance_scale,
-            noise=noise, samples=cfg.plan_samples, **sampling, **self._plan_conditions(batch),
+            noise=noise, samples=cfg.plan_samples, select=cfg.plan_select, **sampling, **self._plan_conditions(batch),
         )
         actions_video = video  # the plan the actions are read from (the base stage's or the cascade's last)
         for stage in self.super_resolution_stages():  # the cascade: refine the plan stage by stage

@@ -9,6 +9,7 @@ from lerobot_robodreamer.grounding import (
     change_map,
     condition_role,
     departure_and_arrival_maps,
+    map_agreement,
     role_target,
 )
 from lerobot_robodreamer.text_encoding import HashedWordTextEncoder
@@ -334,3 +335,39 @@ def test_with_a_shared_canvas_the_loss_trains_the_components_maps_and_a_verb_pas
     after = model.loss(future, first, [INSTRUCTION], [COMPONENTS], generator=torch.Generator().manual_seed(0),
                        chosen=[["move red block"]])[1]["diffusion_loss"]
     assert after != pytest.approx(before, rel=1e-6)
+
+
+def test_map_agreement_prefers_the_plan_that_moves_the_named_block_to_the_named_place():
+    future, first = moved_block_clip()  # red: top-left cell -> bottom-right cell
+    canvas = torch.zeros(1, 2, 4, 4)
+    canvas[0, 0, 0, 0] = 1.0  # the verb phrase's map: the red block is here
+    canvas[0, 1, 3, 3] = 1.0  # the relation's map: it goes there
+    wrong_place = torch.full_like(future, -0.2)
+    wrong_place[0, :, :, 0:4, 12:16] = torch.tensor([1.0, -1.0, -1.0])[:, None, None, None]  # to the top-right cell
+    still = first[:, :, None].repeat(1, 1, 2, 1, 1)  # nothing moves (a hover draws this)
+    other_block = first[:, :, None].repeat(1, 1, 2, 1, 1)
+    other_block[0, :, :, 8:12, 4:8] = torch.tensor([-1.0, -1.0, 1.0])[:, None, None, None]  # a blue block appears
+    videos = torch.stack([wrong_place, still, future, other_block])  # (N=4, B=1, C, T, H, W)
+    scores = map_agreement(videos, first, canvas)
+    assert scores.shape == (4, 1)
+    assert int(scores[:, 0].argmax()) == 2 and scores[2, 0] == pytest.approx(1.0)
+    assert scores[0, 0] < 1.0 and scores[3, 0] < 1.0
+    # per row: a second row whose canvas points at the top-right cell instead picks the wrong_place plan
+    canvas2 = torch.cat([canvas, canvas.clone()])
+    canvas2[1, 1] = 0.0
+    canvas2[1, 1, 0, 3] = 1.0
+    two_rows = torch.cat([videos, videos], dim=1)
+    assert map_agreement(two_rows, first.repeat(2, 1, 1, 1), canvas2).argmax(0).tolist() == [2, 0]
+
+
+def test_the_grounding_canvas_is_the_maximum_of_the_language_slots_probabilities():
+    model = make_model(channels=2, grounding_target="roles")
+    _, first = moved_block_clip()
+    canvas = model.grounding_canvas(first, [INSTRUCTION], [COMPONENTS], use_ema=False)
+    rows = model.sampling_conditions([INSTRUCTION], [COMPONENTS])
+    tokens, mask = model.encode_conditions(rows)
+    maps = model.grounding_maps(rows, tokens, mask, first)[:, :, :2].sigmoid()  # (1, 3 slots, 2, 16, 16)
+    assert canvas.shape == (1, 2, 16, 16)  # a pixel world model: the U-Net grid is the frame
+    assert torch.allclose(canvas[0], torch.maximum(maps[0, 1], maps[0, 2]))  # the null slot plays no part
+    with pytest.raises(ValueError, match="grounding_target='roles'"):
+        make_model(channels=2).grounding_canvas(first, [INSTRUCTION], [COMPONENTS])

@@ -431,6 +431,37 @@ def test_plan_samples_images_several_plans_in_one_batch_and_follows_their_medoid
         make_policy(plan_samples=0)
 
 
+def test_plan_select_grounding_follows_the_sample_whose_motion_its_grounding_maps_point_at(monkeypatch):
+    import lerobot_robodreamer.planner as planner_module
+
+    policy = make_policy(plan_samples=3, plan_select="grounding", grounding_channels=2, grounding_target="roles",
+                         save_predicted_video=True)
+    sampled, scored = [], []
+    original_sample = policy.planner.world_model.sample
+    original_agreement = planner_module.map_agreement
+
+    def recording_sample(*args, **kwargs):
+        sampled.append(original_sample(*args, **kwargs))
+        return sampled[-1]
+
+    def rigged_agreement(videos, frame, canvas):  # the real scores, then row 0 prefers sample 2 and row 1 sample 1
+        scored.append((videos, canvas, original_agreement(videos, frame, canvas)))
+        return torch.tensor([[0.1, 0.3], [0.2, 0.9], [0.8, 0.4]])
+
+    monkeypatch.setattr(policy.planner.world_model, "sample", recording_sample)
+    monkeypatch.setattr(planner_module, "map_agreement", rigged_agreement)
+    policy.predict_action_chunk(observation(), generator=torch.Generator().manual_seed(0))
+    (videos,), ((by_sample, canvas, real),) = sampled, scored
+    assert by_sample.shape[:2] == (3, 2) and canvas.shape == (2, 2, 16, 16) and real.shape == (3, 2)
+    assert ((canvas >= 0) & (canvas <= 1)).all() and ((real >= 0) & (real <= 1)).all()
+    followed = policy.last_predicted_latents
+    assert torch.equal(followed[0], videos[2 * 2 + 0]) and torch.equal(followed[1], videos[1 * 2 + 1])  # sample-major
+    with pytest.raises(ValueError, match="plan_select"):
+        make_policy(plan_samples=3, plan_select="grounding")  # no role maps to score with
+    with pytest.raises(ValueError, match="plan_select"):
+        make_policy(plan_samples=3, plan_select="best")
+
+
 def test_plans_are_deterministic_for_a_fixed_generator():
     policy = make_policy()
     obs = observation()

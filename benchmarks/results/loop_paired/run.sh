@@ -25,9 +25,11 @@ declare -A FLAGS=(
   [ddim20]="--set num_inference_steps=20"
   [lookahead5]="--set plan_lookahead=5"
   [raw_weights]="--set sample_with_ema=false"
+  [select_grounding6]="--set plan_samples=6 --set plan_select=grounding"
+  [select_grounding3]="--set plan_samples=3 --set plan_select=grounding"
 )
 suffix=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
-for name in ${SETTINGS:-guidance1 guidance1_5 guidance2 guidance2_5 guidance4 replan16 ddim20 lookahead5 raw_weights}; do
+for name in ${SETTINGS:-guidance1 guidance1_5 guidance2 guidance2_5 guidance4 replan16 ddim20 lookahead5 raw_weights select_grounding6 select_grounding3}; do
   [ -n "${FLAGS[$name]:-}" ] || { echo "unknown setting $name: choose from ${!FLAGS[*]}" >&2; exit 2; }
   core=0
   for set in test_seen test_unseen; do
