@@ -7,8 +7,9 @@ As a command, it sets fields of checkpoints' configs (a shipped loop setting, e.
     python benchmarks/recipes/checkpoint_files.py CHECKPOINT [CHECKPOINT ...] --set guidance_scale=2.0
 
 Each value is a literal (``true``/``false``/``null`` as LeRobot's flags and JSON spell them, ``2.0``, ``[1, 2]``,
-``{"push": 0.7}``; anything else stays a string), and a key the config does not already hold is refused, so a
-misspelt field cannot be written silently. `benchmarks/tabletop_paired_loop.py --set` reads its values the same way."""
+``{"push": 0.7}``; anything else stays a string). A key that neither the config nor its policy type's config class
+holds is refused, so a misspelt field cannot be written silently (a field added to the class after the checkpoint
+was saved can be set). `benchmarks/tabletop_paired_loop.py --set` reads its values the same way."""
 
 from __future__ import annotations
 
@@ -76,12 +77,26 @@ def parse_fields(items: list[str], known=None) -> dict:
     return fields
 
 
+def known_fields(config: dict) -> set[str]:
+    """The keys a checkpoint's config may hold: its own, and the fields of its policy type's config class."""
+    import dataclasses
+
+    import lerobot_policy_robodreamer  # noqa: F401  (registers the policy types)
+    from lerobot.configs.policies import PreTrainedConfig
+
+    try:
+        cls = PreTrainedConfig.get_choice_class(config.get("type"))
+    except KeyError:
+        return set(config)
+    return set(config) | {f.name for f in dataclasses.fields(cls)}
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description="Set fields of saved checkpoints' config.json (atomically).")
     p.add_argument("checkpoints", nargs="+", type=Path)
     p.add_argument("--set", dest="fields", action="append", required=True, metavar="KEY=VALUE")
     args = p.parse_args(argv)
-    updates = [(c, parse_fields(args.fields, json.loads(config_file(c).read_text()))) for c in args.checkpoints]
+    updates = [(c, parse_fields(args.fields, known_fields(json.loads(config_file(c).read_text())))) for c in args.checkpoints]
     for checkpoint, fields in updates:  # every checkpoint checked before any is written
         write_config_fields(checkpoint, fields)
         print(f"{checkpoint}: " + ", ".join(f"{k} = {v!r}" for k, v in fields.items()))

@@ -38,3 +38,13 @@ def test_an_unknown_field_is_refused_and_nothing_is_written(tmp_path):
     assert (a / "config.json").read_text() == before and (b / "config.json").read_text() == before
     with pytest.raises(FileNotFoundError, match="config.json does not exist"):
         checkpoint_files.main([str(tmp_path / "missing"), "--set", "guidance_scale=2.0"])
+
+
+def test_a_field_of_the_config_class_that_an_older_config_lacks_can_be_set(tmp_path):
+    a = copy_config(tmp_path, "a")
+    config = json.loads((a / "config.json").read_text())
+    config.pop("plan_select", None)  # saved before the field existed
+    (a / "config.json").write_text(json.dumps(config))
+    checkpoint_files.main([str(a), "--set", "plan_select=grounding", "--set", "plan_samples=6"])
+    config = json.loads((a / "config.json").read_text())
+    assert config["plan_select"] == "grounding" and config["plan_samples"] == 6
