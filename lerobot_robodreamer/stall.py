@@ -46,21 +46,56 @@ def demonstration_stall_distance(episodes: Iterable[tuple[np.ndarray, np.ndarray
     return float(np.concatenate(windows).min())
 
 
+def carry_distances(states: np.ndarray, closed: np.ndarray, position_dims: int = 3) -> np.ndarray:
+    """One episode's states ``(N, S)`` and commanded-gripper-closed flags ``(N,)`` -> for every closed run that ends
+    in a release, how far the first `position_dims` state dimensions (the tool centre) moved from where the gripper
+    closed to where it opened: ``(M,)``."""
+    states, closed = np.asarray(states, dtype=np.float64), np.asarray(closed, dtype=bool)
+    if states.ndim != 2 or closed.shape != states.shape[:1]:
+        raise ValueError(f"states must be (N, S) and closed (N,): got {states.shape} and {closed.shape}.")
+    edges = np.diff(closed.astype(int))
+    starts, ends = np.flatnonzero(edges == 1) + 1, np.flatnonzero(edges == -1) + 1  # first closed, first open again
+    if closed[0]:
+        starts = np.concatenate([[0], starts])
+    ends = ends[ends > starts[0]] if len(starts) else ends[:0]
+    pairs = list(zip(starts, ends))  # a run still closed at the end has no release
+    return np.array([np.linalg.norm(states[e, :position_dims] - states[s, :position_dims]) for s, e in pairs])
+
+
+def demonstration_release_distance(episodes: Iterable[tuple[np.ndarray, np.ndarray]], quantile: float = 0.05) -> float:
+    """The `quantile` of how far the demonstrations' carries move the tool centre before they release
+    (`carry_distances`): a stall that far from where the gripper closed is a carry's hover, not a grasp."""
+    distances = [d for states, closed in episodes if len(d := carry_distances(states, closed))]
+    if not distances:
+        raise ValueError("No demonstration closes and then opens the gripper: no carry to read a release distance off.")
+    return float(np.quantile(np.concatenate(distances), quantile))
+
+
 class StallDetector:
     """Watches a batched closed loop, one `observe` (the state before acting) and one `acted` (the action taken)
     per control step, for a row whose last `steps` actions all closed the gripper (gripper action, the last dimension,
     above `closed_above`) while its state moved less than `distance` (Euclidean, the policy's normalised units).
 
-    After it fires it forgets the history, so that the new plan gets `steps` steps before it can fire again.
+    After it fires it forgets the window, so that the new plan gets `steps` steps before it can fire again. It also
+    keeps, per row, where the first `position_dims` state dimensions (the tool centre) were when the gripper last
+    closed, so that `carried` can tell a stall after a carry (the hover) from one while the gripper closes on a block.
     """
 
-    def __init__(self, steps: int, distance: float, closed_above: float):
+    def __init__(self, steps: int, distance: float, closed_above: float, position_dims: int = 3):
         if steps < 1 or distance <= 0:
             raise ValueError(f"A stall needs steps >= 1 and distance > 0: got steps={steps}, distance={distance}.")
         self.steps, self.distance, self.closed_above = steps, distance, closed_above
+        self.position_dims = position_dims
         self.reset()
 
     def reset(self) -> None:
+        """A new episode: forget the window and where the gripper closed."""
+        self._restart_window()
+        self.stalled_rows: Tensor | None = None  # (B,) bool: the rows that stalled at the last `observe`
+        self._closed_at: Tensor | None = None  # (B, position_dims): where each row's gripper closed; NaN while open
+        self._was_closed: Tensor | None = None  # (B,) bool: the last action closed the gripper
+
+    def _restart_window(self) -> None:
         self._states: deque[Tensor] = deque(maxlen=self.steps + 1)  # (B, S) each
         self._closed: deque[Tensor] = deque(maxlen=self.steps)  # (B,) bool each
 
@@ -73,12 +108,32 @@ class StallDetector:
             return False
         held = torch.stack(list(self._closed)).all(0)  # (B,)
         moved = (self._states[-1] - self._states[0]).norm(dim=-1)  # (B,)
-        stalled = bool((held & (moved < self.distance)).any())
+        self.stalled_rows = held & (moved < self.distance)  # (B,) bool: which rows fired
+        stalled = bool(self.stalled_rows.any())
         if stalled:
-            self.reset()
+            self._restart_window()
             self._states.append(state.detach().to(torch.float64))
         return stalled
 
+    def carried(self, min_distance: float) -> Tensor:
+        """(B,) bool: the rows whose gripper has stayed closed since it closed at least `min_distance` (normalised
+        tool-centre units) from where the tool centre is now: a carry, not a grasp still closing."""
+        if self._closed_at is None or not self._states:
+            return torch.zeros(0 if not self._states else self._states[-1].shape[0], dtype=torch.bool)
+        moved = (self._states[-1][:, : self.position_dims] - self._closed_at).norm(dim=-1)
+        return moved >= min_distance  # NaN (open) compares False
+
     def acted(self, action: Tensor) -> None:
         """action (B, A): the normalised action just taken."""
-        self._closed.append(action[:, -1].detach() > self.closed_above)
+        closed = action[:, -1].detach() > self.closed_above
+        self._closed.append(closed)
+        here = self._states[-1][:, : self.position_dims] if self._states else None
+        if here is None or (self._closed_at is not None and self._closed_at.shape != here.shape):
+            return
+        if self._closed_at is None:
+            self._closed_at = torch.full_like(here, float("nan"))
+            self._was_closed = torch.zeros_like(closed)
+        just_closed = closed & ~self._was_closed
+        self._closed_at = torch.where(just_closed[:, None], here, self._closed_at)
+        self._closed_at = torch.where(closed[:, None], self._closed_at, torch.full_like(here, float("nan")))
+        self._was_closed = closed

@@ -294,6 +294,13 @@ class RoboDreamerConfig(PreTrainedConfig):
     stall_replan_steps: int = 0
     stall_replan_distance: float = 0.0
     stall_gripper_closed_above: float = 0.0
+    # Not in the paper, with stall_replan_steps: a stall after a carry (the tool centre moved at least
+    # stall_release_distance, normalised xyz, since the gripper closed) is a hover over the goal, where every
+    # demonstration releases. The loop then also opens the gripper (the normalised command stall_release_gripper) for
+    # stall_replan_steps steps; a stall while the gripper closes on a block has not moved and only re-plans.
+    # 0 = off (benchmarks/recipes/stall_replan.py --release reads both off the demonstrations).
+    stall_release_distance: float = 0.0
+    stall_release_gripper: float = 0.0
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -380,6 +387,12 @@ class RoboDreamerConfig(PreTrainedConfig):
         if self.plan_samples < 1 or (self.plan_samples > 1 and self.plan_noise == "episode"):
             raise ValueError(f"plan_samples must be >= 1, and 1 with plan_noise='episode' (whose one noise would give "
                              f"identical samples). Got {self.plan_samples=}, {self.plan_noise=!r}.")
+        if self.stall_release_distance < 0 or (self.stall_release_distance > 0 and not self.stall_replan_steps):
+            raise ValueError(f"stall_release_distance must be >= 0 (0 = off), and it needs the stall re-plan "
+                             f"(stall_replan_steps > 0). Got {self.stall_release_distance=}, {self.stall_replan_steps=}.")
+        if self.stall_release_distance > 0 and not self.stall_release_gripper < self.stall_gripper_closed_above:
+            raise ValueError(f"stall_release_gripper is the open gripper command, below stall_gripper_closed_above. Got "
+                             f"{self.stall_release_gripper=}, {self.stall_gripper_closed_above=}.")
         if self.plan_select not in ("medoid", "grounding"):
             raise ValueError(f"plan_select must be 'medoid' or 'grounding'. Got {self.plan_select=!r}.")
         if self.plan_select == "grounding" and (self.grounding_target != "roles" or self.grounding_channels < 2):

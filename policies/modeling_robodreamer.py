@@ -86,6 +86,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         cfg = self.config
         self._stall = (StallDetector(cfg.stall_replan_steps, cfg.stall_replan_distance, cfg.stall_gripper_closed_above)
                        if cfg.stall_replan_steps else None)  # re-plan when the loop stalls (not in the paper)
+        self._releasing: Tensor | None = None  # (B,) steps left of a release after a carry's stall (stall_release_*)
 
     def update(self) -> None:
         """Called by lerobot-train after every optimizer step: keep the EMA weights used for sampling."""
@@ -194,6 +195,13 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if self._stall is not None and self._stall.observe(self._current_observation(batch)[1]):
             self._action_queue.clear()  # a stall where no demonstration stalls: imagine a new plan now
             self._tracked_plan = None
+            if self.config.stall_release_distance > 0:  # a stall after a carry: every demonstration releases there
+                carried = self._stall.stalled_rows & self._stall.carried(self.config.stall_release_distance)
+                if self.config.apply_held_gripper and self.config.held_gripper:  # a held verb keeps its command
+                    verbs = [instruction_verb(c) for c in self._tasks_and_components(batch, carried.shape[0])[1]]
+                    carried &= torch.tensor([v not in self.config.held_gripper for v in verbs])
+                left = torch.where(carried, self.config.stall_replan_steps, 0)
+                self._releasing = left if self._releasing is None else torch.maximum(self._releasing, left)
         if not self._action_queue:
             if self.plans_next_step():
                 chunk = self.predict_action_chunk(batch, noise=noise, generator=generator)
@@ -204,6 +212,10 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 chunk = hold_gripper(chunk, [instruction_verb(c) for c in components], self.config.held_gripper)
             self._action_queue.extend(chunk.transpose(0, 1))
         action = self._action_queue.popleft()
+        if self._releasing is not None and bool((self._releasing > 0).any()):
+            action = action.clone()
+            action[self._releasing.to(action.device) > 0, -1] = self.config.stall_release_gripper
+            self._releasing = (self._releasing - 1).clamp(min=0)
         if self._stall is not None:
             self._stall.acted(action)
         return action

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from lerobot_robodreamer.stall import demonstration_stall_distance
+from lerobot_robodreamer.stall import demonstration_release_distance, demonstration_stall_distance
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from checkpoint_files import config_file, normaliser_statistics, write_config_fields  # noqa: E402
@@ -37,8 +37,10 @@ def dataset_episodes(root: Path) -> list[tuple[np.ndarray, np.ndarray]]:
             for _, ep in frames.groupby("episode_index", sort=True)]
 
 
-def stall_settings(episodes: list[tuple[np.ndarray, np.ndarray]], checkpoint: Path, steps: int) -> dict:
-    """The three config fields for `checkpoint`, from the raw `episodes` of `dataset_episodes`."""
+def stall_settings(episodes: list[tuple[np.ndarray, np.ndarray]], checkpoint: Path, steps: int,
+                   release: bool = False) -> dict:
+    """The three config fields for `checkpoint`, from the raw `episodes` of `dataset_episodes`; with `release`, also
+    the release after a carry's stall: the 5 % quantile of the demonstrations' carry distances and the open command."""
     s_mean, s_std = normaliser_statistics(checkpoint, "preprocessor", "observation.state")
     a_mean, a_std = normaliser_statistics(checkpoint, "postprocessor", "action")
     gripper = np.concatenate([actions[:, -1] for _, actions in episodes])
@@ -46,9 +48,13 @@ def stall_settings(episodes: list[tuple[np.ndarray, np.ndarray]], checkpoint: Pa
         raise ValueError(f"The demonstrations' gripper command is always {gripper.min()}: no closed one to tell apart.")
     closed_raw = 0.5 * (gripper.min() + gripper.max())
     normalised = [((states - s_mean) / s_std, actions[:, -1] > closed_raw) for states, actions in episodes]
-    return {"stall_replan_steps": steps,
-            "stall_replan_distance": demonstration_stall_distance(normalised, steps),
-            "stall_gripper_closed_above": float((closed_raw - a_mean[-1]) / a_std[-1])}
+    settings = {"stall_replan_steps": steps,
+                "stall_replan_distance": demonstration_stall_distance(normalised, steps),
+                "stall_gripper_closed_above": float((closed_raw - a_mean[-1]) / a_std[-1])}
+    if release:
+        settings["stall_release_distance"] = demonstration_release_distance(normalised)
+        settings["stall_release_gripper"] = float((gripper.min() - a_mean[-1]) / a_std[-1])
+    return settings
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -56,6 +62,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("data", type=Path)
     p.add_argument("checkpoints", type=Path, nargs="+")
     p.add_argument("--steps", type=int, default=8, help="the window: actions in a row with the gripper closed")
+    p.add_argument("--release", action="store_true",
+                   help="also open the gripper at a stall after a carry (stall_release_distance / _gripper)")
     p.add_argument("--dry-run", action="store_true")
     args = p.parse_args(argv)
     episodes = dataset_episodes(args.data)
@@ -63,7 +71,7 @@ def main(argv: list[str] | None = None) -> dict:
     written = {}
     for checkpoint in args.checkpoints:
         config_file(checkpoint)  # a policy directory, before any statistics are read
-        settings = stall_settings(episodes, checkpoint, args.steps)
+        settings = stall_settings(episodes, checkpoint, args.steps, args.release)
         written[str(checkpoint)] = settings
         print(f"{checkpoint}: {settings}" + (" (dry run)" if args.dry_run else ""))
         if not args.dry_run:

@@ -431,6 +431,31 @@ def test_plan_samples_images_several_plans_in_one_batch_and_follows_their_medoid
         make_policy(plan_samples=0)
 
 
+def test_a_stall_after_a_carry_opens_the_gripper_and_a_stall_while_grasping_does_not(monkeypatch):
+    settings = dict(plan_frames=4, frame_stride=3, replan_every=12, track_plan=True, stall_replan_steps=3,
+                    stall_replan_distance=0.1, stall_gripper_closed_above=0.0, stall_release_distance=1.0,
+                    stall_release_gripper=-5.0)
+
+    def run(states, **overrides):
+        policy = make_policy(**{**settings, **overrides})
+        monkeypatch.setattr(policy, "_follow_tracked_plan", lambda batch: torch.ones(2, 3, 4))  # always closed
+        monkeypatch.setattr(policy, "predict_action_chunk", lambda batch, **kw: torch.ones(2, 3, 4))
+        return torch.stack([policy.select_action({**observation(), OBS_STATE: s}) for s in states])  # (T, B, A)
+
+    carry = [torch.tensor([[0.4 * min(t, 5), 0, 0, 0], [0, 0, 0, 0]], dtype=torch.float) for t in range(12)]
+    actions = run(carry)  # row 0 carries 2.0 in 5 steps and then holds still; row 1 never moves
+    opened = actions[:, :, -1] == -5.0
+    assert opened[:, 0].any() and not opened[:, 1].any()  # both stall; only the carry is released
+    first = int(opened[:, 0].float().argmax())
+    assert opened[first:first + 3, 0].all() and (actions[:, :, :3] == 1).all()  # 3 steps open, the arm as planned
+    held = run(carry, held_gripper={"move": 1.0})  # a verb with a held gripper command keeps it
+    assert not (held[:, :, -1] == -5.0).any()
+    with pytest.raises(ValueError, match="stall_release_distance"):
+        make_policy(stall_release_distance=1.0)  # needs the stall re-plan
+    with pytest.raises(ValueError, match="stall_release_gripper"):
+        make_policy(**{**settings, "stall_release_gripper": 0.5})  # not an open command
+
+
 def test_plan_select_grounding_follows_the_sample_whose_motion_its_grounding_maps_point_at(monkeypatch):
     import lerobot_robodreamer.planner as planner_module
 
