@@ -191,3 +191,26 @@ def test_oracle_maps_hand_each_language_slot_its_target_from_the_oracle_plan_and
     assert (exact[0, 1, 1].sigmoid() < 1e-3).all()  # the verb phrase names no arrival
     assert torch.equal(exact[0, 1:, 2], own[0, 1:, 2])  # the free channel is the model's own
     assert torch.equal(world_model.grounding_maps(rows, tokens, mask, frame), own)  # restored afterwards
+
+
+def test_plan_samples_report_starts_with_the_plan_scoring_commands_plan_and_bounds_the_choice(tmp_path, scoring):
+    """benchmarks/results/plan_select/plan_samples.py: its first sample of an episode is the plan that
+    tabletop_plan_alignment.py judges, and its counts are consistent (a choice never beats any-of-k)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("plan_samples", REPO / "benchmarks" / "results" / "plan_select" / "plan_samples.py")
+    plan_samples = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plan_samples)
+    args = ["--checkpoint", str(SHIPPED), "--instructions", TEXT, "--episodes-per-instruction", "1", "--seed", "1000"]
+    report = plan_samples.main([*args, "--samples", "3", "--out", str(tmp_path / "samples.json")])
+    single = scoring.main([*args, "--out", str(tmp_path / "one.json")])
+    (episode,) = report["episodes"]
+    assert episode["aligned"][0] == single["episodes"][0]["aligned"] and len(episode["aligned"]) == 3
+    assert episode["oracle_aligned"] == single["episodes"][0]["oracle_aligned"]
+    assert all(0.0 <= a <= 1.0 for a in episode["agreement"])
+    assert report["any_aligned"][3] == int(any(episode["aligned"]))
+    assert report["selected_aligned"][3] == int(episode["aligned"][int(np.argmax(episode["agreement"]))])
+    assert report["any_aligned"][1] == report["selected_aligned"][1] == int(episode["aligned"][0])
+    assert json.loads((tmp_path / "samples.json").read_text())["per_verb"]["move"]["episodes"] == 1
+    with pytest.raises(SystemExit, match="--samples 0"):
+        plan_samples.main([*args, "--samples", "0", "--out", str(tmp_path / "x.json")])
