@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import importlib.util
 import json
 import sys
@@ -51,8 +52,15 @@ def oracle_video(frames: np.ndarray, size: int) -> torch.Tensor:
 
 
 def parse_degrade(spec: str) -> tuple[str, float]:
-    """``noise:SIGMA``, ``blur:SIGMA`` or ``autoencoder`` -> (kind, sigma); anything else is a ValueError naming the spec."""
+    """``noise:SIGMA``, ``blur:SIGMA``, ``autoencoder`` or ``autoencoder:DIR`` -> (kind, sigma); anything else is a
+    ValueError naming the spec."""
     if spec == "autoencoder":
+        return "autoencoder", 1.0
+    if spec.startswith("autoencoder:"):
+        root = Path(spec.partition(":")[2])
+        if not (root / "config.json").is_file():
+            raise ValueError(f"--degrade {spec!r}: {str(root)!r} is not an autoencoder directory (no config.json); "
+                             "expected one written by robodreamer-train-autoencoder --output DIR")
         return "autoencoder", 1.0
     kind, _, value = spec.partition(":")
     try:
@@ -61,17 +69,30 @@ def parse_degrade(spec: str) -> tuple[str, float]:
         amount = -1.0
     if kind not in ("noise", "blur") or not amount >= 0:
         raise ValueError(f"--degrade {spec!r}: expected noise:SIGMA or blur:SIGMA with SIGMA >= 0, e.g. noise:0.1 or blur:1.0, "
-                         "or autoencoder (a latent checkpoint's own encode-decode round trip)")
+                         "or autoencoder (a latent checkpoint's own encode-decode round trip), or autoencoder:DIR (another's)")
     return kind, amount
+
+
+@functools.lru_cache(maxsize=4)
+def autoencoder_at(path: str):
+    """The frozen `FrameAutoencoder` saved at `path` by robodreamer-train-autoencoder, its architecture read from there."""
+    from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder
+
+    config = json.loads((Path(path) / "config.json").read_text())
+    return FrameAutoencoder(tuple(config["block_out_channels"]), config["latent_channels"], config["sample_size"], path=path)
 
 
 def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator, autoencoder=None) -> torch.Tensor:
     """An oracle plan (1, 3, T, S, S) in [-1, 1] made imperfect: ``noise:SIGMA`` adds Gaussian pixel noise of
     that standard deviation (on the [-1, 1] scale), ``blur:SIGMA`` a Gaussian blur of that width in pixels,
-    ``autoencoder`` the round trip through a latent world model's frozen autoencoder (the best its plans can be)."""
+    ``autoencoder`` the round trip through a latent world model's frozen autoencoder (the best its plans can be),
+    ``autoencoder:DIR`` through the one saved at DIR instead (another latent's ceiling, e.g. a finer grid)."""
     import torchvision.transforms.functional as TF
 
     kind, amount = parse_degrade(spec)
+    if kind == "autoencoder" and spec != "autoencoder":
+        autoencoder = autoencoder_at(spec.partition(":")[2])
+        return autoencoder.decode_video(autoencoder.encode_video(video))
     if kind == "autoencoder":
         if autoencoder is None:
             raise ValueError("--degrade autoencoder needs a latent world model's checkpoint (latent_world_model=true).")

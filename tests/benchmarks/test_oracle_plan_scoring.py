@@ -122,3 +122,20 @@ def test_the_autoencoder_degradation_is_the_round_trip_and_needs_a_latent_checkp
     out = oracle_plans.degrade_plan(video, "autoencoder", torch.Generator(), ae)
     torch.testing.assert_close(out, ae.decode_video(ae.encode_video(video)))
     assert out.shape == video.shape
+
+
+def test_autoencoder_dir_degrades_through_the_autoencoder_saved_there_whatever_the_checkpoint(oracle_plans, tmp_path):
+    import torch
+
+    from lerobot_robodreamer.frame_autoencoder import FrameAutoencoder, make_autoencoder_kl
+
+    make_autoencoder_kl((8, 16), 2, 16).save_pretrained(tmp_path / "ae")  # a 2-channel, 8 x 8 latent of 16 px frames
+    video = torch.rand(1, 3, 2, 16, 16, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    own = FrameAutoencoder((8, 16, 16), 4, 16)  # the checkpoint's (another grid): not the one used
+    own.is_trained.fill_(True)
+    out = oracle_plans.degrade_plan(video, f"autoencoder:{tmp_path / 'ae'}", torch.Generator(), own)
+    saved = FrameAutoencoder((8, 16), 2, 16, path=str(tmp_path / "ae"))
+    torch.testing.assert_close(out, saved.decode_video(saved.encode_video(video)))
+    assert oracle_plans.parse_degrade(f"autoencoder:{tmp_path / 'ae'}") == ("autoencoder", 1.0)
+    with pytest.raises(ValueError, match="not an autoencoder directory"):
+        oracle_plans.parse_degrade(f"autoencoder:{tmp_path / 'missing'}")
