@@ -18,7 +18,9 @@ the variants' steps interleaved so that load drifts hit all alike. Measured, nev
 - ``latent_stage4_one_component_unfused``: the same with PyTorch's default AdamW path instead of the preset's fused
   kernel (``optimizer_fused=false``; ``pixel_recipe`` trained that way), which the other variants use;
 - ``latent_stage4_one_component_b32``: the one-component stage at batch 32 whatever ``--batch-size`` says (its
-  per-step costs shared by twice the clips).
+  per-step costs shared by twice the clips);
+- ``latent_stage4_8_latent_channels``: the shipped fourth stage's config on 8 x 8 x 8 latents (an autoencoder with 8
+  latent channels instead of 4, the same U-Net grid), the latent that keeps stacking (docs/results.md, session 30).
 
 Timings do not depend on the weights, so the autoencoder is untrained here. The result JSON records the CPU,
 the threads, the per-step times and each variant's clips/s relative to ``pixel_recipe``.
@@ -61,6 +63,7 @@ VARIANTS = {
     "latent_stage4_one_component": dict(STAGE4, max_training_components=1),
     "latent_stage4_one_component_unfused": dict(STAGE4, max_training_components=1, optimizer_fused=False),
     "latent_stage4_one_component_b32": dict(STAGE4, max_training_components=1),
+    "latent_stage4_8_latent_channels": dict(STAGE4, autoencoder_latent_channels=8),
 }
 # variants whose step takes another batch than --batch-size (clips/s is per clip, so they compare all the same)
 VARIANT_BATCH = {"latent_stage4_one_component_b32": 32}
