@@ -90,10 +90,9 @@ def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator, aut
     import torchvision.transforms.functional as TF
 
     kind, amount = parse_degrade(spec)
-    if kind == "autoencoder" and spec != "autoencoder":
-        autoencoder = autoencoder_at(spec.partition(":")[2])
-        return autoencoder.decode_video(autoencoder.encode_video(video))
     if kind == "autoencoder":
+        if spec != "autoencoder":  # autoencoder:DIR
+            autoencoder = autoencoder_at(spec.partition(":")[2])
         if autoencoder is None:
             raise ValueError("--degrade autoencoder needs a latent world model's checkpoint (latent_world_model=true).")
         return autoencoder.decode_video(autoencoder.encode_video(video))

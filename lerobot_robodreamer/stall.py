@@ -20,13 +20,19 @@ import torch
 from torch import Tensor
 
 
+def episode_arrays(states: np.ndarray, closed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One episode's states and gripper-closed flags as float64 ``(N, S)`` and bool ``(N,)``; a ValueError otherwise."""
+    states, closed = np.asarray(states, dtype=np.float64), np.asarray(closed, dtype=bool)
+    if states.ndim != 2 or closed.shape != states.shape[:1]:
+        raise ValueError(f"states must be (N, S) and closed (N,): got {states.shape} and {closed.shape}.")
+    return states, closed
+
+
 def stall_windows(states: np.ndarray, closed: np.ndarray, steps: int) -> np.ndarray:
     """One episode's states ``(N, S)`` and commanded-gripper-closed flags ``(N,)`` (of the action taken at each
     state) -> the distances ``|s[t] - s[t - steps]|`` for every t whose `steps` previous actions all closed the
     gripper: ``(M,)``, empty when there is no such window."""
-    states, closed = np.asarray(states, dtype=np.float64), np.asarray(closed, dtype=bool)
-    if states.ndim != 2 or closed.shape != states.shape[:1]:
-        raise ValueError(f"states must be (N, S) and closed (N,): got {states.shape} and {closed.shape}.")
+    states, closed = episode_arrays(states, closed)
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}.")
     if len(states) <= steps:
@@ -50,9 +56,7 @@ def carry_distances(states: np.ndarray, closed: np.ndarray, position_dims: int =
     """One episode's states ``(N, S)`` and commanded-gripper-closed flags ``(N,)`` -> for every closed run that ends
     in a release, how far the first `position_dims` state dimensions (the tool centre) moved from where the gripper
     closed to where it opened: ``(M,)``."""
-    states, closed = np.asarray(states, dtype=np.float64), np.asarray(closed, dtype=bool)
-    if states.ndim != 2 or closed.shape != states.shape[:1]:
-        raise ValueError(f"states must be (N, S) and closed (N,): got {states.shape} and {closed.shape}.")
+    states, closed = episode_arrays(states, closed)
     edges = np.diff(closed.astype(int))
     starts, ends = np.flatnonzero(edges == 1) + 1, np.flatnonzero(edges == -1) + 1  # first closed, first open again
     if closed[0]:
@@ -93,7 +97,6 @@ class StallDetector:
         self._restart_window()
         self.stalled_rows: Tensor | None = None  # (B,) bool: the rows that stalled at the last `observe`
         self._closed_at: Tensor | None = None  # (B, position_dims): where each row's gripper closed; NaN while open
-        self._was_closed: Tensor | None = None  # (B,) bool: the last action closed the gripper
 
     def _restart_window(self) -> None:
         self._states: deque[Tensor] = deque(maxlen=self.steps + 1)  # (B, S) each
@@ -118,22 +121,20 @@ class StallDetector:
     def carried(self, min_distance: float) -> Tensor:
         """(B,) bool: the rows whose gripper has stayed closed since it closed at least `min_distance` (normalised
         tool-centre units) from where the tool centre is now: a carry, not a grasp still closing."""
-        if self._closed_at is None or not self._states:
-            return torch.zeros(0 if not self._states else self._states[-1].shape[0], dtype=torch.bool)
-        moved = (self._states[-1][:, : self.position_dims] - self._closed_at).norm(dim=-1)
-        return moved >= min_distance  # NaN (open) compares False
+        here = self._states[-1][:, : self.position_dims]  # after an `observe`
+        if self._closed_at is None:  # nothing acted yet
+            return torch.zeros(here.shape[0], dtype=torch.bool, device=here.device)
+        return (here - self._closed_at).norm(dim=-1) >= min_distance  # NaN (open) compares False
 
     def acted(self, action: Tensor) -> None:
         """action (B, A): the normalised action just taken."""
         closed = action[:, -1].detach() > self.closed_above
         self._closed.append(closed)
-        here = self._states[-1][:, : self.position_dims] if self._states else None
-        if here is None or (self._closed_at is not None and self._closed_at.shape != here.shape):
+        if not self._states:
             return
-        if self._closed_at is None:
-            self._closed_at = torch.full_like(here, float("nan"))
-            self._was_closed = torch.zeros_like(closed)
-        just_closed = closed & ~self._was_closed
-        self._closed_at = torch.where(just_closed[:, None], here, self._closed_at)
-        self._closed_at = torch.where(closed[:, None], self._closed_at, torch.full_like(here, float("nan")))
-        self._was_closed = closed
+        here = self._states[-1][:, : self.position_dims]
+        still_open = torch.full_like(here, float("nan"))
+        if self._closed_at is None:  # `observe` resets on a new batch shape, so the shape is the batch's
+            self._closed_at = still_open
+        just_closed = closed & self._closed_at[:, 0].isnan()  # NaN: the previous action left it open
+        self._closed_at = torch.where(closed[:, None], torch.where(just_closed[:, None], here, self._closed_at), still_open)

@@ -346,11 +346,10 @@ class VideoWorldModel(nn.Module):
         if not self.has_grounding or self.grounding_target != "roles":
             raise ValueError("grounding_canvas needs a world model with grounding maps and grounding_target='roles'; "
                              f"this one has grounding={self.has_grounding}, grounding_target={self.grounding_target!r}.")
-        conditions = self.sampling_conditions(instructions, components)
+        conditions = self.sampling_conditions(instructions, components)  # slot 0 the null, slot 1 a language one
         tokens, mask = self.encode_conditions(conditions, use_ema=use_ema)
-        maps = self.grounding_maps(conditions, tokens, mask, frame, use_ema=use_ema)[:, :, :2]  # (B, S, 2, h, w)
-        is_language = language_slots(conditions, maps.shape[1], maps.device)[:, :, None, None, None]
-        return torch.where(is_language, maps.sigmoid(), torch.zeros_like(maps)).amax(1)
+        maps = self.grounding_maps(conditions, tokens, mask, frame, use_ema=use_ema)  # (B, S, G, h, w) logits
+        return self.shared_canvas(maps, conditions)[:, 1, :2].sigmoid()  # the maximum of logits is that of probabilities
 
     @staticmethod
     def shared_canvas(maps: Tensor, condition_lists: list[list[Condition]]) -> Tensor:

@@ -198,8 +198,8 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             if self.config.stall_release_distance > 0:  # a stall after a carry: every demonstration releases there
                 carried = self._stall.stalled_rows & self._stall.carried(self.config.stall_release_distance)
                 if self.config.apply_held_gripper and self.config.held_gripper:  # a held verb keeps its command
-                    verbs = [instruction_verb(c) for c in self._tasks_and_components(batch, carried.shape[0])[1]]
-                    carried &= torch.tensor([v not in self.config.held_gripper for v in verbs])
+                    carried &= torch.tensor([v not in self.config.held_gripper for v in self._row_verbs(batch, carried.shape[0])],
+                                            device=carried.device)
                 left = torch.where(carried, self.config.stall_replan_steps, 0)
                 self._releasing = left if self._releasing is None else torch.maximum(self._releasing, left)
         if not self._action_queue:
@@ -208,8 +208,7 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             else:
                 chunk = self._follow_tracked_plan(batch)
             if self.config.apply_held_gripper and self.config.held_gripper:  # the gripper prior (not in the paper)
-                components = self._tasks_and_components(batch, chunk.shape[0])[1]
-                chunk = hold_gripper(chunk, [instruction_verb(c) for c in components], self.config.held_gripper)
+                chunk = hold_gripper(chunk, self._row_verbs(batch, chunk.shape[0]), self.config.held_gripper)
             self._action_queue.extend(chunk.transpose(0, 1))
         action = self._action_queue.popleft()
         if self._releasing is not None and bool((self._releasing > 0).any()):
@@ -219,6 +218,10 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if self._stall is not None:
             self._stall.acted(action)
         return action
+
+    def _row_verbs(self, batch: dict[str, Tensor], n: int) -> list[str | None]:
+        """Each row's instruction verb, from its parsed components (what the gripper prior is keyed by)."""
+        return [instruction_verb(c) for c in self._tasks_and_components(batch, n)[1]]
 
     def plans_next_step(self) -> bool:
         """Whether the next `select_action` imagines a new plan (otherwise it reads queued actions or, with
