@@ -17,7 +17,9 @@
 #   940ee86: `git archive 940ee86 checkpoints/robodreamer_tabletop_cpu | tar -x -C outputs/pixel_start`, then
 #   FROM=outputs/pixel_start/checkpoints/robodreamer_tabletop_cpu. BIN (default .venv/bin): where python and the
 #   console scripts are. TRAIN_TIMEOUT (seconds, default none): stop lerobot-train then and keep the checkpoints saved
-#   so far (an equal wall-clock budget, benchmarks/recipes/gpu/run_h100.sh).
+#   so far (an equal wall-clock budget, benchmarks/recipes/gpu/run_h100.sh). STOP_AFTER (a step, default none): stop
+#   lerobot-train once that step's checkpoint is saved, so that the cosine schedule still spans STEPS (the shipped
+#   stages 1 and 2 ran 3,000 steps of 4,000-step schedules).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT=${1:?usage: world_model_cpu.sh OUT STEPS [COMPOSITION] [SEED] [SAVE]}
@@ -65,7 +67,17 @@ fi
   --policy.scheduler_warmup_steps=100 \
   --dataset.repo_id=local/robodreamer_tabletop --dataset.root="$DATA" --dataset.video_backend=pyav \
   --policy.device=cpu --num_workers=1 --log_freq=50 --wandb.enable=false --policy.push_to_hub=false \
-  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" "${@:6}" || [ $? = 124 ]; } 2>&1 | tee "$OUT/train.log"
+  --output_dir="$OUT/train" --steps="$STEPS" --batch_size=16 --save_freq="$SAVE" --seed="$SEED" "${@:6}" &
+  train=$!
+  # STOP_AFTER: stop once that step's checkpoint is saved (lerobot-train points `last` at a checkpoint once it is
+  # written; with save_freq dividing STOP_AFTER, the first one at or past it is STOP_AFTER's).
+  while [ -n "${STOP_AFTER:-}" ] && kill -0 "$train" 2>/dev/null; do
+    saved=$(readlink "$OUT/train/checkpoints/last" 2>/dev/null || echo 0)
+    if [ $((10#$saved)) -ge "$STOP_AFTER" ]; then
+      echo "STOP_AFTER=$STOP_AFTER: checkpoint $saved saved, stopping lerobot-train"; kill "$train"; break; fi
+    sleep 5
+  done
+  wait "$train" || { rc=$?; [ $rc = 124 ] || [ $rc = 143 ]; }; } 2>&1 | tee "$OUT/train.log"
 # A world-model-only stage keeps FROM's inverse dynamics, so its checkpoints keep FROM's action and state statistics:
 # lerobot-train recomputed them from DATA, and on other demonstrations than the IDM's (the detour stage) the IDM's
 # actions would be unnormalized with statistics it was not trained with (docs/results.md, session 19).

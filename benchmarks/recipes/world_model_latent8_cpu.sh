@@ -1,0 +1,96 @@
+#!/usr/bin/env bash
+# The shipped checkpoints' four world-model stages rebuilt on the 8 x 8 x 8 latent (session 31; not in the paper).
+# The decoder's ceiling on oracle plans through the shipped 4 x 8 x 8 autoencoder loses stacking (1/9 seen, 8/18
+# unseen, read near) and an 8-channel one keeps it (7/9, 15/18; benchmarks/results/latent_ceiling/), at the same
+# training-step cost (benchmarks/results/world_model_throughput_latent8.json). The U-Net keeps its 8 x 8 grid; only
+# its input and output channels change. Every stage is the README's, with --policy.autoencoder_latent_channels=8:
+#   1. monolithic, from the pixel checkpoint of commit 940ee86, 3,000 steps of a 4,000-step schedule (STOP_AFTER);
+#   2. monolithic with role maps, from stage 1, 3,000 of 4,000 steps;
+#   3. from stage 2, composed (shared canvas) on core 0 and monolithic on core 1, 1,000 steps each;
+#   4. from each stage 3, the detour + push demonstrations with the motion-weighted loss, 700 steps each.
+#   Then each shipped checkpoint is copied to outputs/l8/NAME with its world model (every tensor but the inverse
+#   dynamics') and its autoencoder replaced by the new ones: its inverse dynamics, statistics, closed loop, gripper
+#   prior and guidance scale stay the shipped ones. lerobot-eval on 8 unseen instructions x 2 episodes -> eval_info.json.
+# Stages 1-3 train on the 2,000 demonstrations of demos_cpu.sh (DATA, default outputs/idm3/data, ~7 min on one core
+# if absent), stage 4 on outputs/detour_push/data (world_model_push_stage_cpu.sh builds it). AE (default
+# outputs/ae8c8/ae) is the 8-channel autoencoder of benchmarks/results/latent_ceiling/finer.sh. About 110 min of
+# world-model training on core 0; core 1 is free until stage 3.
+# Usage: bash benchmarks/recipes/world_model_latent8_cpu.sh. STAGES (default "1 2 3 4 ship") runs only those named,
+#   e.g. STAGES="4 ship" after a session ended. To ship: cp outputs/l8/NAME/* checkpoints/NAME/.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+BIN=.venv/bin
+DATA=${DATA:-outputs/idm3/data}
+export AE=${AE:-outputs/ae8c8/ae}
+STAGES=${STAGES:-1 2 3 4 ship}
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
+L8="--policy.autoencoder_latent_channels=8"
+F="--policy.grounding_channels=4 --policy.grounding_target=roles --policy.grounding_teacher_forcing=0.5"
+W=benchmarks/recipes/world_model_cpu.sh
+has() { [[ " $STAGES " == *" $1 "* ]]; }
+mkdir -p outputs/l8
+if has 1; then
+  [ -d outputs/pixel_start/checkpoints ] || { mkdir -p outputs/pixel_start && git archive 940ee86 checkpoints/robodreamer_tabletop_cpu | tar -x -C outputs/pixel_start; }
+  FROM=outputs/pixel_start/checkpoints/robodreamer_tabletop_cpu DATA=$DATA STOP_AFTER=3000 taskset -c 0 bash $W \
+    outputs/l8/s1 4000 monolithic 0 500 $L8
+fi
+if has 2; then
+  # shellcheck disable=SC2086  # F is a list of flags
+  FROM=outputs/l8/s1/train/checkpoints/003000/pretrained_model DATA=$DATA STOP_AFTER=3000 taskset -c 0 bash $W \
+    outputs/l8/s2 4000 monolithic 0 500 $F $L8
+fi
+S2=outputs/l8/s2/train/checkpoints/003000/pretrained_model
+if has 3; then
+  # shellcheck disable=SC2086
+  FROM=$S2 DATA=$DATA taskset -c 0 bash $W outputs/l8/s3c 1000 compositional 0 250 $F --policy.grounding_shared=true $L8 &
+  # shellcheck disable=SC2086
+  FROM=$S2 DATA=$DATA taskset -c 1 bash $W outputs/l8/s3m 1000 monolithic 0 250 $F $L8 &
+  wait
+fi
+if has 4; then
+  # shellcheck disable=SC2086
+  FROM=outputs/l8/s3c/train/checkpoints/last/pretrained_model DATA=outputs/detour_push/data taskset -c 0 bash $W \
+    outputs/l8/s4c 700 compositional 0 700 $STAGE4_FLAGS --policy.grounding_shared=true $L8 &
+  # shellcheck disable=SC2086
+  FROM=outputs/l8/s3m/train/checkpoints/last/pretrained_model DATA=outputs/detour_push/data taskset -c 1 bash $W \
+    outputs/l8/s4m 700 monolithic 0 700 $STAGE4_FLAGS $L8 &
+  wait
+fi
+has ship || exit 0
+TASKS=$($BIN/python -c "import importlib.util as u; s=u.spec_from_file_location('t','benchmarks/tabletop_results.py'); m=u.module_from_spec(s); s.loader.exec_module(m); print(','.join(m.eval_instructions(m.load_recipe('cpu'), 'test_unseen')))")
+ship() {  # NAME STAGE4 CORE: checkpoints/NAME with STAGE4's world model, in outputs/l8/NAME
+  local dest=outputs/l8/$1 src=outputs/l8/$2/train/checkpoints/last/pretrained_model
+  rm -rf "$dest" && cp -r "checkpoints/$1" "$dest"
+  $BIN/python - "$src" "$dest" <<'PY'
+import json, sys
+from safetensors.torch import load_file, save_file
+src, dest = sys.argv[1:]
+new, shipped = load_file(f"{src}/model.safetensors"), load_file(f"{dest}/model.safetensors")
+idm = "planner.inverse_dynamics."
+assert {k for k in new if k.startswith(idm)} == {k for k in shipped if k.startswith(idm)}, "other inverse dynamics"
+save_file({k: shipped[k] if k.startswith(idm) else v for k, v in new.items()}, f"{dest}/model.safetensors",
+          metadata={"format": "pt"})
+trained, config = json.load(open(f"{src}/config.json")), json.load(open(f"{dest}/config.json"))
+world_model = ("autoencoder_latent_channels", "autoencoder_channels", "unet_channels", "attention_levels", "plan_frames",
+               "composition", "grounding_channels", "grounding_target", "grounding_shared", "motion_loss_weight")
+changed = {k: trained[k] for k in world_model if trained[k] != config[k]}
+assert set(changed) == {"autoencoder_latent_channels"}, f"the stages changed more than the latent: {changed}"
+config.update(changed)
+open(f"{dest}/config.json", "w").write(json.dumps(config, indent=4) + "\n")
+PY
+  { echo "# session 31: the world model above was rebuilt on an 8 x 8 x 8 latent (benchmarks/recipes/world_model_latent8_cpu.sh, autoencoder $AE); the inverse dynamics, statistics and closed loop are the ones above. Its four stages:"
+    for stage in s1 s2 "s3${2#s4}" "$2"; do
+      echo "# world-model stage: outputs/l8/$stage (benchmarks/recipes/world_model_cpu.sh, latent world model only)"
+      tr '\r' '\n' < "outputs/l8/$stage/train.log" | sed -n 's/.*\(INFO.*\)/\1/p'
+    done; } >> "$dest/training_log.txt"
+  rm -rf "outputs/l8/eval_$1"
+  taskset -c "$3" $BIN/lerobot-eval --policy.path="$dest" --policy.device=cpu --env.type=robodreamer_tabletop \
+    --env.task="$TASKS" --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false \
+    --output_dir="outputs/l8/eval_$1" --seed=1000 --env.reward_type=progress > "outputs/l8/eval_$1.log" 2>&1
+  sed "s#$PWD/##g" "outputs/l8/eval_$1/eval_info.json" > "$dest/eval_info.json"
+}
+ship robodreamer_tabletop_cpu s4c 0 &
+ship monolithic_tabletop_cpu s4m 1 &
+wait
