@@ -17,12 +17,21 @@
 # world-model training on core 0; core 1 is free until stage 3.
 # Usage: bash benchmarks/recipes/world_model_latent8_cpu.sh. STAGES (default "1 2 3 4 ship") runs only those named,
 #   e.g. STAGES="4 ship" after a session ended. To ship: cp outputs/l8/NAME/* checkpoints/NAME/.
+#   A variant of stage 4 from the same stage 3: TAG (a suffix: outputs/l8/s4c$TAG, outputs/l8/NAME$TAG), S4_DATA (its
+#   demonstrations), S4_SEED (its training seed, default 0), COMPOSED_ONLY=1 (the composed model alone, on core CORE, default 0).
+#   Session 31's screens: TAG=_stack S4_DATA=outputs/detour_push_stack/data (benchmarks/results/stack_stage/run.sh
+#   builds it) and TAG=_s1 S4_SEED=1, each STAGES="4 ship" COMPOSED_ONLY=1, the second with CORE=1.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 BIN=.venv/bin
 DATA=${DATA:-outputs/idm3/data}
 export AE=${AE:-outputs/ae8c8/ae}
 STAGES=${STAGES:-1 2 3 4 ship}
+S4_DATA=${S4_DATA:-outputs/detour_push/data}
+S4_SEED=${S4_SEED:-0}
+TAG=${TAG:-}
+COMPOSED_ONLY=${COMPOSED_ONLY:-0}
+CORE=${CORE:-0}  # the composed model's core (the monolithic one trains on core 1)
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
 # shellcheck source=benchmarks/recipes/stage4_flags.sh
 source benchmarks/recipes/stage4_flags.sh
@@ -51,17 +60,19 @@ if has 3; then
 fi
 if has 4; then
   # shellcheck disable=SC2086
-  FROM=outputs/l8/s3c/train/checkpoints/last/pretrained_model DATA=outputs/detour_push/data taskset -c 0 bash $W \
-    outputs/l8/s4c 700 compositional 0 700 $STAGE4_FLAGS --policy.grounding_shared=true $L8 &
-  # shellcheck disable=SC2086
-  FROM=outputs/l8/s3m/train/checkpoints/last/pretrained_model DATA=outputs/detour_push/data taskset -c 1 bash $W \
-    outputs/l8/s4m 700 monolithic 0 700 $STAGE4_FLAGS $L8 &
+  FROM=outputs/l8/s3c/train/checkpoints/last/pretrained_model DATA=$S4_DATA taskset -c "$CORE" bash $W \
+    "outputs/l8/s4c$TAG" 700 compositional "$S4_SEED" 700 $STAGE4_FLAGS --policy.grounding_shared=true $L8 &
+  if [ "$COMPOSED_ONLY" = 0 ]; then
+    # shellcheck disable=SC2086
+    FROM=outputs/l8/s3m/train/checkpoints/last/pretrained_model DATA=$S4_DATA taskset -c 1 bash $W \
+      "outputs/l8/s4m$TAG" 700 monolithic "$S4_SEED" 700 $STAGE4_FLAGS $L8 &
+  fi
   wait
 fi
 has ship || exit 0
 TASKS=$($BIN/python -c "import importlib.util as u; s=u.spec_from_file_location('t','benchmarks/tabletop_results.py'); m=u.module_from_spec(s); s.loader.exec_module(m); print(','.join(m.eval_instructions(m.load_recipe('cpu'), 'test_unseen')))")
-ship() {  # NAME STAGE4 CORE: checkpoints/NAME with STAGE4's world model, in outputs/l8/NAME
-  local dest=outputs/l8/$1 src=outputs/l8/$2/train/checkpoints/last/pretrained_model
+ship() {  # NAME M CORE: checkpoints/NAME with the world model of stage 4 (s4M$TAG), in outputs/l8/NAME$TAG
+  local dest=outputs/l8/$1$TAG src=outputs/l8/s4$2$TAG/train/checkpoints/last/pretrained_model
   rm -rf "$dest" && cp -r "checkpoints/$1" "$dest"
   $BIN/python - "$src" "$dest" <<'PY'
 import json, sys
@@ -80,17 +91,18 @@ assert set(changed) == {"autoencoder_latent_channels"}, f"the stages changed mor
 config.update(changed)
 open(f"{dest}/config.json", "w").write(json.dumps(config, indent=4) + "\n")
 PY
+  sed "s#$PWD/##g" "$src/train_config.json" > "$dest/train_config.json"  # the last stage's lerobot-train config
   { echo "# session 31: the world model above was rebuilt on an 8 x 8 x 8 latent (benchmarks/recipes/world_model_latent8_cpu.sh, autoencoder $AE); the inverse dynamics, statistics and closed loop are the ones above. Its four stages:"
-    for stage in s1 s2 "s3${2#s4}" "$2"; do
+    for stage in s1 s2 "s3$2" "s4$2$TAG"; do
       echo "# world-model stage: outputs/l8/$stage (benchmarks/recipes/world_model_cpu.sh, latent world model only)"
       tr '\r' '\n' < "outputs/l8/$stage/train.log" | sed -n 's/.*\(INFO.*\)/\1/p'
     done; } >> "$dest/training_log.txt"
-  rm -rf "outputs/l8/eval_$1"
+  rm -rf "outputs/l8/eval_$1$TAG"
   taskset -c "$3" $BIN/lerobot-eval --policy.path="$dest" --policy.device=cpu --env.type=robodreamer_tabletop \
     --env.task="$TASKS" --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false \
-    --output_dir="outputs/l8/eval_$1" --seed=1000 --env.reward_type=progress > "outputs/l8/eval_$1.log" 2>&1
-  sed "s#$PWD/##g" "outputs/l8/eval_$1/eval_info.json" > "$dest/eval_info.json"
+    --output_dir="outputs/l8/eval_$1$TAG" --seed=1000 --env.reward_type=progress > "outputs/l8/eval_$1$TAG.log" 2>&1
+  sed "s#$PWD/##g" "outputs/l8/eval_$1$TAG/eval_info.json" > "$dest/eval_info.json"
 }
-ship robodreamer_tabletop_cpu s4c 0 &
-ship monolithic_tabletop_cpu s4m 1 &
+ship robodreamer_tabletop_cpu c "$CORE" &
+[ "$COMPOSED_ONLY" = 1 ] || ship monolithic_tabletop_cpu m 1 &
 wait
