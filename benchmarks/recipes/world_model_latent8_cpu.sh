@@ -11,10 +11,10 @@
 #   Then each shipped checkpoint is copied to outputs/l8/NAME with its world model (every tensor but the inverse
 #   dynamics') and its autoencoder replaced by the new ones: its inverse dynamics, statistics, closed loop, gripper
 #   prior and guidance scale stay the shipped ones. lerobot-eval on 8 unseen instructions x 2 episodes -> eval_info.json.
-# Stages 1-3 train on the 2,000 demonstrations of demos_cpu.sh (DATA, default outputs/idm3/data, ~7 min on one core
+# Stages 1-3 train on the 2,000 demonstrations of demos_cpu.sh (DATA, default outputs/idm3/data, 8.5 min on one core
 # if absent), stage 4 on outputs/detour_push/data (world_model_push_stage_cpu.sh builds it). AE (default
-# outputs/ae8c8/ae) is the 8-channel autoencoder of benchmarks/results/latent_ceiling/finer.sh. About 110 min of
-# world-model training on core 0; core 1 is free until stage 3.
+# outputs/ae8c8/ae) is the 8-channel autoencoder of benchmarks/results/latent_ceiling/finer.sh. 86.5 min of
+# world-model training on core 0 (session 31, AMD EPYC); core 1 is free until stage 3.
 # Usage: bash benchmarks/recipes/world_model_latent8_cpu.sh. STAGES (default "1 2 3 4 ship") runs only those named,
 #   e.g. STAGES="4 ship" after a session ended. To ship: cp outputs/l8/NAME/* checkpoints/NAME/.
 #   A variant of stage 4 from the same stage 3: TAG (a suffix: outputs/l8/s4c$TAG, outputs/l8/NAME$TAG), S4_DATA (its
@@ -74,29 +74,15 @@ TASKS=$($BIN/python -c "import importlib.util as u; s=u.spec_from_file_location(
 ship() {  # NAME M CORE: checkpoints/NAME with the world model of stage 4 (s4M$TAG), in outputs/l8/NAME$TAG
   local dest=outputs/l8/$1$TAG src=outputs/l8/s4$2$TAG/train/checkpoints/last/pretrained_model
   rm -rf "$dest" && cp -r "checkpoints/$1" "$dest"
-  $BIN/python - "$src" "$dest" <<'PY'
-import json, sys
-from safetensors.torch import load_file, save_file
-src, dest = sys.argv[1:]
-new, shipped = load_file(f"{src}/model.safetensors"), load_file(f"{dest}/model.safetensors")
-idm = "planner.inverse_dynamics."
-assert {k for k in new if k.startswith(idm)} == {k for k in shipped if k.startswith(idm)}, "other inverse dynamics"
-save_file({k: shipped[k] if k.startswith(idm) else v for k, v in new.items()}, f"{dest}/model.safetensors",
-          metadata={"format": "pt"})
-trained, config = json.load(open(f"{src}/config.json")), json.load(open(f"{dest}/config.json"))
-world_model = ("autoencoder_latent_channels", "autoencoder_channels", "unet_channels", "attention_levels", "plan_frames",
-               "composition", "grounding_channels", "grounding_target", "grounding_shared", "motion_loss_weight")
-changed = {k: trained[k] for k in world_model if trained[k] != config[k]}
-assert set(changed) == {"autoencoder_latent_channels"}, f"the stages changed more than the latent: {changed}"
-config.update(changed)
-open(f"{dest}/config.json", "w").write(json.dumps(config, indent=4) + "\n")
-PY
+  cp "$src/model.safetensors" "$dest/"  # the new world model and autoencoder; the shipped inverse dynamics goes back below
   sed "s#$PWD/##g" "$src/train_config.json" > "$dest/train_config.json"  # the last stage's lerobot-train config
   { echo "# session 31: the world model above was rebuilt on an 8 x 8 x 8 latent (benchmarks/recipes/world_model_latent8_cpu.sh, autoencoder $AE); the inverse dynamics, statistics and closed loop are the ones above. Its four stages:"
     for stage in s1 s2 "s3$2" "s4$2$TAG"; do
       echo "# world-model stage: outputs/l8/$stage (benchmarks/recipes/world_model_cpu.sh, latent world model only)"
       tr '\r' '\n' < "outputs/l8/$stage/train.log" | sed -n 's/.*\(INFO.*\)/\1/p'
     done; } >> "$dest/training_log.txt"
+  $BIN/python benchmarks/recipes/swap_inverse_dynamics.py --into "$dest" --from "checkpoints/$1"
+  $BIN/python benchmarks/recipes/checkpoint_files.py "$dest" --set autoencoder_latent_channels=8
   rm -rf "outputs/l8/eval_$1$TAG"
   taskset -c "$3" $BIN/lerobot-eval --policy.path="$dest" --policy.device=cpu --env.type=robodreamer_tabletop \
     --env.task="$TASKS" --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false \
