@@ -96,25 +96,27 @@ def main(argv: list[str] | None = None) -> dict:
     texts = alignment.parse_instructions(args.instructions)
     from lerobot.policies.factory import make_pre_post_processors
 
-    def load(checkpoint: Path):
-        policy, pre = alignment.load_policy(checkpoint)
+    def load(checkpoint: Path, overrides: dict | None = None):
+        policy, pre = alignment.load_policy(checkpoint, overrides)
         return policy, pre, make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))[1]
 
     sides = {"a": load(args.checkpoint)}
-    sides["b"] = load(args.checkpoint_b) if args.checkpoint_b is not None else sides["a"]
-    unknown = [k for k in overrides if not hasattr(sides["b"][0].config, k)]
+    unknown = [k for k in overrides if not hasattr(sides["a"][0].config, k)]
     if unknown:
-        raise SystemExit(f"--set {unknown}: not fields of {type(sides['b'][0].config).__name__}")
+        raise SystemExit(f"--set {unknown}: not fields of {type(sides['a'][0].config).__name__}")
     a_config = {k: getattr(sides["a"][0].config, k) for k in overrides}
-    configs = {"a": a_config if args.checkpoint_b is None else {}, "b": overrides}
+    if args.checkpoint_b is not None:
+        sides["b"] = load(args.checkpoint_b)
+        for k, v in overrides.items():  # fields read at every step (the loop's settings) apply to a loaded policy
+            setattr(sides["b"][0].config, k, v)
+    else:  # B is built with the overrides, so fields the network reads at construction take effect too
+        sides["b"] = load(args.checkpoint, overrides)
     size = sides["a"][0].config.image_features[sides["a"][0].config.camera_key].shape[-1]
     start, rows = time.time(), []
     for env, text, seed in alignment.tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
         outcome = {}
         for side in ("a", "b"):
             policy, pre, post = sides[side]
-            for k, v in configs[side].items():
-                setattr(policy.config, k, v)
             outcome[side] = run_episode(policy, pre, post, env, text, seed, args.max_steps)
         rows.append({"instruction": text, "seed": seed, **outcome})
         print(f"{text:<45} seed {seed}: A {'+' if outcome['a'] else '-'}  B {'+' if outcome['b'] else '-'}", flush=True)

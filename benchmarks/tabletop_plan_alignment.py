@@ -69,9 +69,9 @@ def parse_instructions(text: str) -> list[str]:
         raise SystemExit(f"--instructions {text!r}: {err}") from None
 
 
-def load_policy(checkpoint: Path):
+def load_policy(checkpoint: Path, overrides: dict | None = None):
     """A RoboDreamer checkpoint folder -> (policy in eval mode, its pre-processor); a SystemExit naming a
-    folder that is not one."""
+    folder that is not one. `overrides` ({field: value}) change its config before the policy is built."""
     checkpoint = Path(checkpoint)
     missing = [name for name in ("config.json", "model.safetensors") if not (checkpoint / name).is_file()]
     if missing:
@@ -81,7 +81,14 @@ def load_policy(checkpoint: Path):
 
     from lerobot_policy_robodreamer import RoboDreamerPolicy
 
-    policy = RoboDreamerPolicy.from_pretrained(checkpoint).eval()
+    config = None
+    if overrides:
+        import dataclasses
+
+        from lerobot_policy_robodreamer import RoboDreamerConfig
+
+        config = dataclasses.replace(RoboDreamerConfig.from_pretrained(checkpoint), **overrides)
+    policy = RoboDreamerPolicy.from_pretrained(checkpoint, config=config).eval()
     pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
     return policy, pre
 

@@ -96,6 +96,7 @@ class VideoWorldModel(nn.Module):
     goal_condition_prob / goal_only_prob: their rates in the training subsets (see `ConditionSampling`).
     max_training_components: the largest language subset a training sample draws (0 = all, the paper's eq. 4;
         1 = one component per sample, not in the paper: see `ConditionSampling.max_components`).
+    compose_whole_instruction: at sampling, the sentence is one more expert beside the components (not in the paper).
     low_res_noise_aug_max / low_res_noise_aug_sample: a super-resolution stage's augmentation of its
         low-resolution input, as a fraction of the diffusion schedule (uniform in [0, max] in training,
         fixed at sampling; Imagen's conditioning augmentation).
@@ -149,6 +150,7 @@ class VideoWorldModel(nn.Module):
         grounding_teacher_forcing: float = 0.0,
         grounding_shared: bool = False,
         max_training_components: int = 0,
+        compose_whole_instruction: bool = False,
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -156,6 +158,7 @@ class VideoWorldModel(nn.Module):
         if goal_modalities and goal_encoder is None:
             raise ValueError(f"goal_modalities={goal_modalities} need a goal encoder.")
         self.composition = composition
+        self.compose_whole_instruction = compose_whole_instruction
         self.sampling = ConditionSampling(composition, whole_instruction_prob, condition_dropout_prob,
                                           goal_condition_prob, goal_only_prob, max_training_components)
         self.goal_modalities = tuple(goal_modalities)
@@ -254,9 +257,12 @@ class VideoWorldModel(nn.Module):
 
     # ---- conditions -------------------------------------------------------------------------------------
     def conditions_for(self, instruction: str, components: list[str]) -> list[str]:
-        """The language conditions composed at sampling time for one sample: its components, or the sentence."""
+        """The language conditions composed at sampling time for one sample: its components, or the sentence
+        (with `compose_whole_instruction`, the components and then the sentence, unless it is the one component)."""
         if self.composition == "monolithic" or not components:
             return [instruction]
+        if self.compose_whole_instruction and list(components) != [instruction]:
+            return [*components, instruction]
         return list(components)
 
     def sample_training_conditions(self, instruction: str, components: list[str], rng: random.Random,

@@ -144,6 +144,10 @@ class RoboDreamerConfig(PreTrainedConfig):
     # (the paper's hybrid objective, eq. 4); 1 = one component per sample, each trained alone (as composable
     # diffusion trains its conditions): one U-Net pass per clip instead of ~1.35, so more clips per CPU-second.
     max_training_components: int = 0
+    # Not in the paper: at sampling, compose the whole sentence as one more expert beside the components (its score
+    # weighs 1/(N+1), as each component's). The hybrid objective trains the sentence as a condition
+    # (`whole_instruction_prob`), so the composed model holds a sentence expert that the paper's sampler leaves unused.
+    compose_whole_instruction: bool = False
     batched_guidance: bool = True  # all N+1 predictions of a DDIM step in one forward pass
 
     # Multimodal composition (paper section 4.3; lerobot_robodreamer.image_conditioning, .conditioning).

@@ -480,6 +480,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         whole_instruction_prob=config.whole_instruction_prob,
         condition_dropout_prob=config.condition_dropout_prob,
         max_training_components=config.max_training_components,
+        compose_whole_instruction=config.compose_whole_instruction,
         diffuse_residual=config.diffuse_residual,
         motion_loss_weight=config.motion_loss_weight,
         ema_decay=config.ema_decay,

@@ -52,3 +52,15 @@ def test_a_short_paired_run_writes_both_sides_of_every_episode(tmp_path):
     assert other["checkpoint_b"].endswith("monolithic_tabletop_cpu") and other["b"]["n"] == 1
     with pytest.raises(SystemExit, match="not fields"):
         script.main(["--instructions", "move red block near blue block", "--set", "no_such_field=1", "--out", str(out)])
+
+
+def test_overrides_build_b_so_that_construction_time_fields_take_effect():
+    alignment = load_script().sibling("tabletop_plan_alignment")
+    checkpoint = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+    plain, _ = alignment.load_policy(checkpoint)
+    built, _ = alignment.load_policy(checkpoint, {"compose_whole_instruction": True, "plan_lookahead": 0})
+    # read by the world model when it is built: setting it on a loaded policy's config would change nothing
+    assert built.planner.world_model.compose_whole_instruction and not plain.planner.world_model.compose_whole_instruction
+    assert built.config.plan_lookahead == 0 and plain.config.plan_lookahead == 7
+    with pytest.raises(ValueError, match="plan_lookahead"):  # a built config is checked as a saved one is
+        alignment.load_policy(checkpoint, {"plan_lookahead": -1})

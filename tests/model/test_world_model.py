@@ -59,6 +59,15 @@ def test_monolithic_baseline_conditions_on_the_sentence_only():
     assert make_model().conditions_for(INSTRUCTIONS[0], COMPONENTS[0]) == COMPONENTS[0]
 
 
+
+def test_compose_whole_instruction_adds_the_sentence_as_one_more_expert():
+    model = make_model(compose_whole_instruction=True)
+    assert model.conditions_for(INSTRUCTIONS[0], COMPONENTS[0]) == [*COMPONENTS[0], INSTRUCTIONS[0]]
+    # a one-component instruction is its own sentence: composing it twice would only double its weight
+    assert model.conditions_for("pick red block", ["pick red block"]) == ["pick red block"]
+    assert make_model(composition="monolithic", compose_whole_instruction=True).conditions_for(
+        INSTRUCTIONS[0], COMPONENTS[0]) == [INSTRUCTIONS[0]]
+
 def test_null_condition_is_learned_not_an_empty_string():
     model = make_model()
     tokens, mask = model.encode_conditions([[None, "pick red block"]])
