@@ -6,7 +6,8 @@
 The two parts never share parameters (`RoboDreamerConfig.train_parts`), so a world model trained in one stage and
 an inverse dynamics trained in another combine exactly: every ``planner.inverse_dynamics.*`` tensor of ``--from``
 replaces the one of ``--into``, in place. Refused unless both checkpoints build the same inverse dynamics (its
-config fields and tensor shapes) and normalise state and actions with the same statistics (the same dataset).
+config fields and tensor shapes) and normalise state and actions with the same statistics (the same dataset, or one
+that carries its statistics; the processors' other entries are not compared).
 The IDM's optional inputs (``INPUT_FIELDS``: gap, keypoints, instruction) go with it: their fields are copied into
 ``--into``'s config.json, and so are the tensors they add. ``--into``'s training log, if any, gets a line saying what
 was swapped in.
@@ -34,10 +35,16 @@ def swap(into: Path, source: Path) -> int:
     differ = [f for f in IDM_FIELDS if cfg_a.get(f) != cfg_b.get(f)]
     if differ:
         raise SystemExit(f"{into} and {source} build different inverse dynamics: {', '.join(differ)} differ.")
+    # Only the normalised features' statistics must agree (state and action; images are not normalised): the other
+    # entries (episode and frame indices, image quantiles) describe the dataset, and the processors never read them.
+    normalised = [f"{key}." for key, ft in {**cfg_a.get("input_features", {}), **cfg_a.get("output_features", {})}.items()
+                  if cfg_a.get("normalization_mapping", {}).get(ft.get("type"), "IDENTITY") != "IDENTITY"]
     for name in STATS:
         a, b = load_file(into / name), load_file(source / name)
+        a, b = ({k: v for k, v in d.items() if k.startswith(tuple(normalised))} for d in (a, b))
         if a.keys() != b.keys() or any(not torch.equal(a[k], b[k]) for k in a):
-            raise SystemExit(f"{name} differs: the checkpoints were trained on datasets with other statistics.")
+            raise SystemExit(f"{name} differs in {', '.join(n.rstrip('.') for n in normalised)}: the checkpoints were "
+                             "trained with other statistics (policy_recovery_demos.py --statistics checkpoint keeps them).")
     target, donor = load_file(into / "model.safetensors"), load_file(source / "model.safetensors")
     keys = sorted(k for k in donor if k.startswith(PREFIX))
     inputs = {f: cfg_b.get(f, default) for f, default in INPUT_FIELDS.items()}

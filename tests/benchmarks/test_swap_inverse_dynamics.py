@@ -47,6 +47,18 @@ def test_swap_copies_the_inverse_dynamics_only_and_refuses_another_layout(tmp_pa
         swap(into, source)
 
 
+def test_swap_compares_the_statistics_the_processors_normalise_with_and_no_others(tmp_path):
+    swap = load_script().swap
+    into, source = two_copies(tmp_path)
+    name = "policy_preprocessor_step_6_normalizer_processor.safetensors"
+    stats = load_file(source / name)
+    save_file({**stats, "episode_index.mean": stats["episode_index.mean"] + 7}, str(source / name))
+    assert swap(into, source) > 0  # the dataset's episode count is no unit of the IDM's
+    save_file({**stats, "action.mean": stats["action.mean"] + 0.01}, str(source / name))
+    with pytest.raises(SystemExit, match="differs in observation.state, action"):
+        swap(into, source)
+
+
 def test_swap_brings_an_idm_input_with_its_field_and_tensors(tmp_path):
     """A donor that reads the instruction: the checkpoint gets its embedding and idm_instruction=true, and loads."""
     swap = load_script().swap
