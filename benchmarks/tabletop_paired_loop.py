@@ -105,12 +105,8 @@ def main(argv: list[str] | None = None) -> dict:
     if unknown:
         raise SystemExit(f"--set {unknown}: not fields of {type(sides['a'][0].config).__name__}")
     a_config = {k: getattr(sides["a"][0].config, k) for k in overrides}
-    if args.checkpoint_b is not None:
-        sides["b"] = load(args.checkpoint_b)
-        for k, v in overrides.items():  # fields read at every step (the loop's settings) apply to a loaded policy
-            setattr(sides["b"][0].config, k, v)
-    else:  # B is built with the overrides, so fields the network reads at construction take effect too
-        sides["b"] = load(args.checkpoint, overrides)
+    # B is built with the overrides, so fields the network reads when it is built take effect too
+    sides["b"] = load(args.checkpoint_b or args.checkpoint, overrides)
     size = sides["a"][0].config.image_features[sides["a"][0].config.camera_key].shape[-1]
     start, rows = time.time(), []
     for env, text, seed in alignment.tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):

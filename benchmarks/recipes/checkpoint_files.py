@@ -23,18 +23,44 @@ import numpy as np
 from safetensors.torch import load_file
 
 
-def normaliser_statistics(checkpoint: Path, processor: str, key: str) -> tuple[np.ndarray, np.ndarray]:
-    """The mean and std of feature `key` that the checkpoint's `processor` ("preprocessor" or "postprocessor")
-    normalises or un-normalises with, as float64 arrays."""
+def normaliser_file(checkpoint: Path, processor: str) -> Path:
+    """The checkpoint's `processor` ("preprocessor" or "postprocessor") (un)normaliser statistics file."""
     pattern = f"policy_{processor}_step_*_*normalizer_processor.safetensors"
     files = glob.glob(str(Path(checkpoint) / pattern))
     if not files:
         raise FileNotFoundError(f"{checkpoint} has no {pattern}: expected a saved LeRobot checkpoint (pretrained_model "
                                 "directory).")
-    stats = load_file(files[0])
+    return Path(files[0])
+
+
+def normaliser_statistics(checkpoint: Path, processor: str, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and std of feature `key` that the checkpoint's `processor` ("preprocessor" or "postprocessor")
+    normalises or un-normalises with, as float64 arrays."""
+    path = normaliser_file(checkpoint, processor)
+    stats = load_file(path)
     if f"{key}.mean" not in stats:
-        raise ValueError(f"{files[0]} has no {key}.mean: the checkpoint's {key} is not MEAN_STD-normalised.")
+        raise ValueError(f"{path} has no {key}.mean: the checkpoint's {key} is not MEAN_STD-normalised.")
     return stats[f"{key}.mean"].double().numpy(), stats[f"{key}.std"].double().numpy()
+
+
+def pin_dataset_statistics(root: Path, checkpoint: Path, keys: tuple[str, ...] = ("observation.state", "action")) -> None:
+    """Replace `keys`' entries of the dataset's root/meta/stats.json with the checkpoint's normaliser statistics (every
+    field it holds: mean, std, min, max, quantiles, count); the dataset's own go to meta/robodreamer_own_stats.json.
+    Why: lerobot-train normalises with its dataset's statistics even in a stage that starts from a checkpoint, so an
+    IDM stage on new demonstrations would otherwise learn in other units than the checkpoint it continues."""
+    saved = load_file(normaliser_file(checkpoint, "preprocessor"))
+    path = Path(root) / "meta" / "stats.json"
+    stats = json.loads(path.read_text())
+    pinned = {}
+    for key in keys:
+        fields = {name.removeprefix(f"{key}."): value for name, value in saved.items() if name.startswith(f"{key}.")}
+        if "mean" not in fields or "std" not in fields:
+            raise ValueError(f"{checkpoint}: its normaliser has no {key} mean and std to give {root}.")
+        pinned[key] = {name: value.double().numpy().tolist() for name, value in fields.items()}
+    (path.parent / "robodreamer_own_stats.json").write_text(json.dumps({k: stats[k] for k in keys}, indent=2) + "\n")
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps({**stats, **pinned}, indent=4) + "\n")
+    tmp.replace(path)
 
 
 def config_file(checkpoint: Path) -> Path:

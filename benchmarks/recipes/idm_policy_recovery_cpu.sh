@@ -34,9 +34,7 @@ fi
 if [ "$MIX" = 1 ] && [ ! -f "$OUT/data/meta/info.json" ]; then
   bash benchmarks/recipes/demos_cpu.sh "$IDM_DATA"
   rm -rf "$OUT/data"
-  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "$OUT/recovery"
-  $BIN/python -c "import sys; sys.path.insert(0, 'benchmarks/recipes'); from pathlib import Path; \
-from policy_recovery_demos import pin_statistics; pin_statistics(Path('$OUT/data'), Path('$FROM'))"
+  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "$OUT/recovery" --statistics-from "$FROM"
 elif [ "$MIX" != 1 ]; then
   ln -sfn recovery "$OUT/data"
 fi

@@ -39,8 +39,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("output", type=Path, help="the merged dataset's root (must not exist)")
     parser.add_argument("roots", type=Path, nargs="+", help="the dataset roots to merge, in order")
+    parser.add_argument("--statistics-from", type=Path, default=None, metavar="CHECKPOINT",
+                        help="give the merged dataset this checkpoint's state and action statistics, for an IDM stage "
+                             "that continues it (checkpoint_files.pin_dataset_statistics)")
     args = parser.parse_args(argv)
-    print(f"merged {len(args.roots)} datasets into {merge_demos(args.output, args.roots)}")
+    out = merge_demos(args.output, args.roots)
+    if args.statistics_from is not None:
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from checkpoint_files import pin_dataset_statistics
+
+        pin_dataset_statistics(out, args.statistics_from)
+    print(f"merged {len(args.roots)} datasets into {out}")
     return 0
 
 

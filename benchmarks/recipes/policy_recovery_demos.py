@@ -78,31 +78,6 @@ def lead_in(policy, pre, post, env, text: str, steps: int, plans: str, generator
             del policy.planner.world_model.sample  # back to the real sampler
 
 
-def pin_statistics(root: Path, checkpoint: Path, keys: tuple[str, ...] = ("observation.state", "action")) -> None:
-    """Replace `keys`' entries of root/meta/stats.json with the checkpoint's normaliser statistics (every field it
-    holds: mean, std, min, max, quantiles, count); the dataset's own go to meta/robodreamer_own_stats.json."""
-    import glob
-
-    from safetensors.numpy import load_file
-
-    files = glob.glob(str(Path(checkpoint) / "policy_preprocessor_step_*_normalizer_processor.safetensors"))
-    if not files:
-        raise SystemExit(f"--checkpoint {checkpoint}: no normaliser statistics (policy_preprocessor_step_*_normalizer_"
-                         "processor.safetensors); pass --statistics own")
-    saved = load_file(files[0])
-    path = root / "meta" / "stats.json"
-    stats = json.loads(path.read_text())
-    (root / "meta" / "robodreamer_own_stats.json").write_text(json.dumps({k: stats[k] for k in keys}, indent=2) + "\n")
-    for key in keys:
-        fields = {name.removeprefix(f"{key}."): value for name, value in saved.items() if name.startswith(f"{key}.")}
-        if "mean" not in fields or "std" not in fields:
-            raise SystemExit(f"--checkpoint {checkpoint}: its normaliser has no {key} mean and std; pass --statistics own")
-        stats[key] = {name: value.tolist() for name, value in fields.items()}
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(stats, indent=4) + "\n")
-    tmp.replace(path)
-
-
 def main(argv: list[str] | None = None) -> Path:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--checkpoint", type=Path, required=True, help="the policy whose closed loop leads in")
@@ -133,6 +108,8 @@ def main(argv: list[str] | None = None) -> Path:
     from lerobot_robodreamer.envs.split import resolve_task
 
     sys.path.insert(0, str(REPO / "benchmarks"))
+    sys.path.insert(0, str(REPO / "benchmarks" / "recipes"))
+    from checkpoint_files import pin_dataset_statistics
     from tabletop_plan_alignment import load_policy
 
     oracle_video = oracle_plans_module().oracle_video
@@ -183,7 +160,7 @@ def main(argv: list[str] | None = None) -> Path:
                  robot_type=ROBOT_TYPE, tasks=tasks, features=dataset_features(size, False))
     write_components_file(args.output, tasks)
     if args.statistics == "checkpoint":
-        pin_statistics(args.output, args.checkpoint)
+        pin_dataset_statistics(args.output, args.checkpoint)
     kept = [r for r in records if r["expert_succeeded"]]
     summary = {"checkpoint": str(args.checkpoint), "plans": args.plans, "episodes": args.episodes, "seed": args.seed,
                "max_lead_in": args.max_lead_in, "split": args.split, "seconds": round(time.time() - start, 1),

@@ -51,3 +51,19 @@ def test_merge_refuses_an_existing_output_and_a_folder_that_is_no_dataset(tmp_pa
     with pytest.raises(FileNotFoundError, match="nowhere"):
         script.merge_demos(tmp_path / "out", [tmp_path / "a", tmp_path / "nowhere"])
     assert not (tmp_path / "out").exists()
+
+
+def test_statistics_from_a_checkpoint_replace_the_merged_state_and_action_statistics(tmp_path):
+    import json
+
+    from safetensors.numpy import load_file
+
+    checkpoint = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
+    demos(tmp_path / "a", PUSH, 1, 0), demos(tmp_path / "b", PUSH, 1, 1)
+    load_script().main([str(tmp_path / "m"), str(tmp_path / "a"), str(tmp_path / "b"), "--statistics-from", str(checkpoint)])
+    saved = load_file(next(checkpoint.glob("policy_preprocessor_step_*_normalizer_processor.safetensors")))
+    stats = json.loads((tmp_path / "m" / "meta" / "stats.json").read_text())
+    np.testing.assert_allclose(stats["action"]["std"], saved["action.std"])
+    own = json.loads((tmp_path / "m" / "meta" / "robodreamer_own_stats.json").read_text())
+    assert not np.allclose(own["action"]["std"], saved["action.std"])  # the merge's own, kept beside them
+    assert "observation.image" in stats  # the other features' statistics stay the merge's
