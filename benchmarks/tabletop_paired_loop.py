@@ -42,10 +42,7 @@ def sibling(name: str):
 def parse_overrides(items: list[str]) -> dict:
     """["key=value", ...] -> {key: value}: the recipes' reader of config fields (checkpoint_files.parse_fields), so
     `true` is a boolean as in LeRobot's flags and a bare word stays a string; B's config checks the keys later."""
-    spec = importlib.util.spec_from_file_location("checkpoint_files", REPO / "benchmarks" / "recipes" / "checkpoint_files.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.parse_fields(items)
+    return sibling("tabletop_plan_alignment").parse_config_fields(items)
 
 
 def mcnemar_p(gained: int, lost: int) -> float:

@@ -69,6 +69,16 @@ def parse_instructions(text: str) -> list[str]:
         raise SystemExit(f"--instructions {text!r}: {err}") from None
 
 
+def parse_config_fields(items: list[str]) -> dict:
+    """["key=value", ...] -> {key: value}, read as the recipes read config fields (`checkpoint_files.parse_fields`)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("checkpoint_files", REPO / "benchmarks" / "recipes" / "checkpoint_files.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.parse_fields(items)
+
+
 def load_policy(checkpoint: Path, overrides: dict | None = None):
     """A RoboDreamer checkpoint folder -> (policy in eval mode, its pre-processor); a SystemExit naming a
     folder that is not one. `overrides` ({field: value}) change its config before the policy is built."""
@@ -87,7 +97,12 @@ def load_policy(checkpoint: Path, overrides: dict | None = None):
 
         from lerobot_policy_robodreamer import RoboDreamerConfig
 
-        config = dataclasses.replace(RoboDreamerConfig.from_pretrained(checkpoint), **overrides)
+        config = RoboDreamerConfig.from_pretrained(checkpoint)
+        unknown = sorted(k for k in overrides if k not in {f.name for f in dataclasses.fields(config)})
+        if unknown:
+            raise SystemExit(f"--set {', '.join(unknown)}: not fields of {type(config).__name__} (e.g. guidance_scale, "
+                             "component_weights, replan_every)")
+        config = dataclasses.replace(config, **overrides)
     policy = RoboDreamerPolicy.from_pretrained(checkpoint, config=config).eval()
     pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
     return policy, pre
@@ -288,6 +303,8 @@ def main(argv: list[str] | None = None) -> dict:
                     help="plan frames for the model and the oracle alike (default: the checkpoint's plan_frames)")
     ap.add_argument("--guidance-scale", type=float, default=None, help="override the checkpoint's")
     ap.add_argument("--inference-steps", type=int, default=None, help="DDIM steps; override the checkpoint's")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config field set before the policy is built (repeatable), e.g. component_weights=(1,2)")
     ap.add_argument("--oracle-maps", action="store_true",
                     help="grounding models: replace each language condition's map by its target from the oracle's plan")
     ap.add_argument("--out", type=Path, required=True, help="the report (JSON)")
@@ -299,7 +316,8 @@ def main(argv: list[str] | None = None) -> dict:
     if args.inference_steps is not None and args.inference_steps < 1:
         raise SystemExit(f"--inference-steps {args.inference_steps}: must be at least 1")
     texts = parse_instructions(args.instructions)
-    policy, pre = load_policy(args.checkpoint)
+    overrides = parse_config_fields(args.set)
+    policy, pre = load_policy(args.checkpoint, overrides)
 
     import torch
 
@@ -325,7 +343,7 @@ def main(argv: list[str] | None = None) -> dict:
               "checkpoint": str(ckpt.relative_to(REPO)) if ckpt.is_relative_to(REPO) else str(ckpt),
               "instructions": texts, "episodes_per_instruction": args.episodes_per_instruction, "seed": args.seed,
               "horizon_frames": cfg.plan_frames, "frame_stride": cfg.frame_stride, "horizon_steps": cfg.plan_frames * cfg.frame_stride,
-              "plan_with": list(cfg.plan_with), "oracle_maps": args.oracle_maps, "guidance_scale": cfg.guidance_scale, "num_inference_steps": cfg.num_inference_steps,
+              "overrides": overrides, "plan_with": list(cfg.plan_with), "oracle_maps": args.oracle_maps, "guidance_scale": cfg.guidance_scale, "num_inference_steps": cfg.num_inference_steps,
               "seconds": round(time.time() - start, 1), "episodes": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")

@@ -97,6 +97,11 @@ class VideoWorldModel(nn.Module):
     max_training_components: the largest language subset a training sample draws (0 = all, the paper's eq. 4;
         1 = one component per sample, not in the paper: see `ConditionSampling.max_components`).
     compose_whole_instruction: at sampling, the sentence is one more expert beside the components (not in the paper).
+    component_weights: (not in the paper) the language experts' relative weights at sampling, by their position in
+        the composed list (the verb phrase first, then each relation; with `compose_whole_instruction` the sentence
+        last). () = equal weights, the paper's 1/N. A row with fewer experts uses the first ones, one with more
+        repeats the last weight; each row's language weights are scaled to the language share N / (N + K) of
+        eq. 6 (K goal components keep 1 / (N + K) each).
     low_res_noise_aug_max / low_res_noise_aug_sample: a super-resolution stage's augmentation of its
         low-resolution input, as a fraction of the diffusion schedule (uniform in [0, max] in training,
         fixed at sampling; Imagen's conditioning augmentation).
@@ -151,6 +156,7 @@ class VideoWorldModel(nn.Module):
         grounding_shared: bool = False,
         max_training_components: int = 0,
         compose_whole_instruction: bool = False,
+        component_weights: tuple[float, ...] = (),
     ):
         super().__init__()
         if composition not in COMPOSITIONS:
@@ -159,6 +165,9 @@ class VideoWorldModel(nn.Module):
             raise ValueError(f"goal_modalities={goal_modalities} need a goal encoder.")
         self.composition = composition
         self.compose_whole_instruction = compose_whole_instruction
+        if any(not w > 0 for w in component_weights):
+            raise ValueError(f"component_weights must all be > 0 (relative weights). Got {component_weights=}.")
+        self.component_weights = tuple(float(w) for w in component_weights)
         self.sampling = ConditionSampling(composition, whole_instruction_prob, condition_dropout_prob,
                                           goal_condition_prob, goal_only_prob, max_training_components)
         self.goal_modalities = tuple(goal_modalities)
@@ -578,6 +587,22 @@ class VideoWorldModel(nn.Module):
             raise ValueError("Sampling needs at least one condition: language (use_language) or a goal modality.")
         return rows
 
+    def sampling_weights(self, conditions: list[list[Condition]], n: int, device) -> Tensor | None:
+        """(B, n) weights of each row's composed experts (`component_weights`), or None for the paper's equal ones.
+
+        conditions: `sampling_conditions`' rows [null, l_1..l_N, m_1..m_K]; n: the padded number of experts."""
+        if not self.component_weights:
+            return None
+        weights = torch.zeros(len(conditions), n, device=device)
+        for b, row in enumerate(conditions):
+            experts = row[1:]
+            language = [k for k, s in enumerate(experts) if isinstance(s, str)]
+            relative = torch.tensor([self.component_weights[min(i, len(self.component_weights) - 1)]
+                                     for i in range(len(language))], device=device)
+            weights[b, language] = relative / relative.sum() * len(language) / len(experts)
+            weights[b, [k for k in range(len(experts)) if k not in language]] = 1.0 / len(experts)
+        return weights
+
     @torch.no_grad()
     def sample(self, first_frame: Tensor, instructions: list[str], components: list[list[str]], num_frames: int,
                num_inference_steps: int, guidance_scale: float, generator: torch.Generator | None = None,
@@ -606,6 +631,7 @@ class VideoWorldModel(nn.Module):
         component_mask = torch.zeros(len(conditions), n, dtype=torch.bool, device=first_frame.device)
         for b, row in enumerate(conditions):
             component_mask[b, : len(row) - 1] = True
+        component_weights = self.sampling_weights(conditions, n, first_frame.device)
         c, h, w = first_frame.shape[1:]
         context = self._low_res_context(low_res, self.low_res_noise_aug_sample, generator) if self.is_super_resolution else ()
         goal_image = self.goal_channel_inputs(conditions, goals, first_frame)  # (B, S, C_g, H, W) or None
@@ -624,7 +650,7 @@ class VideoWorldModel(nn.Module):
             self._ema_unet if use_ema else self.denoiser.unet,
             first_frame, tokens, token_mask, component_mask,
             shape=shape, generator=generator, noise=noise, batched=batched,
-            context=context, slot_inputs=slot_inputs or None,
+            context=context, slot_inputs=slot_inputs or None, component_weights=component_weights,
         )
         plan, states = self.split_states(self.from_target(x0, first_frame, low_res))
         if self.is_latent:

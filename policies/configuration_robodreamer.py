@@ -148,6 +148,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # weighs 1/(N+1), as each component's). The hybrid objective trains the sentence as a condition
     # (`whole_instruction_prob`), so the composed model holds a sentence expert that the paper's sampler leaves unused.
     compose_whole_instruction: bool = False
+    # Not in the paper: the language experts' relative weights at sampling, by position (the verb phrase first, then
+    # each relation); () = equal, the paper's 1/N. E.g. (1, 2): a relation's score weighs twice the verb phrase's.
+    component_weights: tuple[float, ...] = ()
     batched_guidance: bool = True  # all N+1 predictions of a DDIM step in one forward pass
 
     # Multimodal composition (paper section 4.3; lerobot_robodreamer.image_conditioning, .conditioning).

@@ -481,6 +481,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
         condition_dropout_prob=config.condition_dropout_prob,
         max_training_components=config.max_training_components,
         compose_whole_instruction=config.compose_whole_instruction,
+        component_weights=tuple(config.component_weights),
         diffuse_residual=config.diffuse_residual,
         motion_loss_weight=config.motion_loss_weight,
         ema_decay=config.ema_decay,

@@ -31,10 +31,11 @@ def still_world_model(monkeypatch):
 
     from lerobot_robodreamer.world_model import VideoWorldModel
 
-    asked = SimpleNamespace(frames=[], goals=[])
+    asked = SimpleNamespace(frames=[], goals=[], weights=[])
 
     def sample(self, first_frame, instructions, components, num_frames, *args, goals=None, **kwargs):
         asked.frames.append(num_frames)
+        asked.weights.append(self.component_weights)
         asked.goals.append(sorted(goals or ()))
         return first_frame[:, :, None].expand(-1, -1, num_frames, -1, -1)
 
@@ -95,6 +96,16 @@ def test_horizon_frames_sets_the_model_and_oracle_horizon_and_split_names_resolv
                            "--horizon-frames", "2", "--out", str(tmp_path / "h2.json")])
     assert still_world_model.frames == [2] and report["horizon_frames"] == 2 and report["horizon_steps"] == 2 * STRIDE
     assert report["oracle_aligned"] == sum(oracle_verdicts(TEXT, [1001], 2, STRIDE))
+
+
+def test_set_builds_the_policy_with_config_fields_and_records_them(scoring, still_world_model, tmp_path):
+    report = scoring.main(["--checkpoint", str(SHIPPED), "--instructions", TEXT, "--episodes-per-instruction", "1",
+                           "--set", "component_weights=(2,1)", "--out", str(tmp_path / "w.json")])
+    assert still_world_model.weights == [(2.0, 1.0)]  # a field read when the world model is built
+    assert report["overrides"] == {"component_weights": (2, 1)}
+    with pytest.raises(SystemExit, match="no_such_field"):
+        scoring.main(["--checkpoint", str(SHIPPED), "--instructions", TEXT, "--set", "no_such_field=1",
+                      "--out", str(tmp_path / "never.json")])
 
 
 @pytest.mark.parametrize("flags, message", [

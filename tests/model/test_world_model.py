@@ -68,6 +68,30 @@ def test_compose_whole_instruction_adds_the_sentence_as_one_more_expert():
     assert make_model(composition="monolithic", compose_whole_instruction=True).conditions_for(
         INSTRUCTIONS[0], COMPONENTS[0]) == [INSTRUCTIONS[0]]
 
+def test_component_weights_reweigh_the_experts_by_position():
+    model = make_model(component_weights=(1.0, 3.0))
+    conditions = model.sampling_conditions(INSTRUCTIONS, COMPONENTS)
+    weights = model.sampling_weights(conditions, 2, "cpu")
+    torch.testing.assert_close(weights, torch.tensor([[0.25, 0.75], [1.0, 0.0]]))  # a one-component row keeps it all
+    assert make_model().sampling_weights(conditions, 2, "cpu") is None  # the paper's equal 1/N
+    first = torch.rand(2, 3, 8, 8, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    noise = torch.randn(2, 3, 2, 8, 8, generator=torch.Generator().manual_seed(1))
+
+    def plan(model):
+        torch.manual_seed(2)
+        with torch.no_grad():  # an untrained U-Net's zero output layer reads no condition: perturb it alike
+            for p in model.parameters():
+                p.add_(0.2 * torch.randn_like(p))
+        return model.sample(first, INSTRUCTIONS, COMPONENTS, 2, 2, 3.0, noise=noise, use_ema=False)
+
+    equal, reweighed = plan(make_model()), plan(model)
+    torch.testing.assert_close(plan(make_model(component_weights=(2.0, 2.0))), equal)  # relative weights
+    assert not torch.allclose(reweighed[0], equal[0])  # the two-component row changes
+    torch.testing.assert_close(reweighed[1], equal[1])  # the one-component row does not
+    with pytest.raises(ValueError, match="component_weights"):
+        make_model(component_weights=(1.0, 0.0))
+
+
 def test_null_condition_is_learned_not_an_empty_string():
     model = make_model()
     tokens, mask = model.encode_conditions([[None, "pick red block"]])
