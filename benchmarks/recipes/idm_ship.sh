@@ -39,10 +39,4 @@ for field in fields:
 dest.write_text(json.dumps(config, indent=4) + "\n")
 PY
 $BIN/python -c "from lerobot_policy_robodreamer import RoboDreamerPolicy as P; P.from_pretrained('$DEST')" > /dev/null  # the fields validate
-TASKS=$($BIN/python -c "import importlib.util as u; s=u.spec_from_file_location('t','benchmarks/tabletop_results.py'); m=u.module_from_spec(s); s.loader.exec_module(m); print(','.join(m.eval_instructions(m.load_recipe('cpu'), 'test_unseen')))")
-EVAL_OUT="$IDM_OUT/eval_unseen_$NAME"
-rm -rf "$EVAL_OUT"
-$BIN/lerobot-eval --policy.path="$DEST" --policy.device=cpu --env.type=robodreamer_tabletop --env.task="$TASKS" \
-  --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false --output_dir="$EVAL_OUT" --seed=1000 \
-  --env.reward_type=progress
-sed "s#$PWD/##g" "$EVAL_OUT/eval_info.json" > "$DEST/eval_info.json"
+bash benchmarks/recipes/recipe_eval.sh "$DEST" "$IDM_OUT/eval_unseen_$NAME"

@@ -6,7 +6,13 @@
 # 1000) and the same per-episode plan noise, one set per core -> <name>_<set>.json (SEED=1000) or
 # <name>_seed<SEED>_<set>.json. ~5 min a setting on two cores.
 # CHECKPOINT (default the shipped composed one) with TAG, the files' prefix for another checkpoint (e.g. TAG=monolithic_
-# -> monolithic_<name>_<set>.json); SETTINGS picks names from the list below (default all).
+# -> monolithic_<name>_<set>.json); SETTINGS picks names from the list below (default: the first eleven, session 29).
+# Session 33 read replan8, replan16, medoid4, weights2_1 and release on the checkpoint with the recovery IDM, seeds 1000
+# and 3000: TAG=s33_ SEED=3000 SETTINGS="replan16 replan8 medoid4 weights2_1 release" bash benchmarks/results/loop_paired/run.sh
+# (weights2_1 at SEED=4000 with CHECKPOINT= a copy of the shipped checkpoint set to component_weights=(), which it now
+# ships as (2,1)). s33_idm_soup_seeds7_8_*: --checkpoint-b a copy of the shipped checkpoint whose inverse dynamics is
+# the mean of the two recovery-stage seeds' (average_checkpoints.py OUT outputs/idm_recovery/train/checkpoints/last/
+# pretrained_model outputs/idm_recovery_s8/train/checkpoints/last/pretrained_model, then swap_inverse_dynamics.py).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 BIN=.venv/bin
@@ -27,6 +33,14 @@ declare -A FLAGS=(
   [raw_weights]="--set sample_with_ema=false"
   [select_grounding6]="--set plan_samples=6 --set plan_select=grounding"
   [select_grounding3]="--set plan_samples=3 --set plan_select=grounding"
+  # session 33, on the checkpoint with the recovery IDM (TAG=s33_):
+  [replan8]="--set replan_every=8"
+  [medoid4]="--set plan_samples=4"
+  [weights2_1]="--set component_weights=(2,1)"
+  # the stall re-plan and the release after a carry, as stall_replan.py --release --dry-run reads them off
+  # outputs/idm3/data (demos_cpu.sh) in the shipped checkpoint's normalised units
+  [release_medoid4]="--set plan_samples=4 --set stall_replan_steps=8 --set stall_replan_distance=0.24592864140306542 --set stall_gripper_closed_above=-0.3355390404501327 --set stall_release_distance=0.8332446691512394 --set stall_release_gripper=-1.3903311943108725"
+  [release]="--set stall_replan_steps=8 --set stall_replan_distance=0.24592864140306542 --set stall_gripper_closed_above=-0.3355390404501327 --set stall_release_distance=0.8332446691512394 --set stall_release_gripper=-1.3903311943108725"
 )
 suffix=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
 for name in ${SETTINGS:-guidance1 guidance1_5 guidance2 guidance2_5 guidance4 replan16 ddim20 lookahead5 raw_weights select_grounding6 select_grounding3}; do
