@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> dict:
     torch.manual_seed(0)
     size = cfg.image_features[cfg.camera_key].shape[-1]
     start, rows = time.time(), []
-    for env, text, seed in tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
+    for env, text, seed in tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size, args.layout_seed):
         rows += score_episode(policy, pre, post, env, text, seed, args.every, args.samples)
     ckpt = args.checkpoint.resolve()
     report = {**summarise(rows), "checkpoint": str(ckpt.relative_to(REPO)) if ckpt.is_relative_to(REPO) else str(ckpt),

@@ -106,7 +106,8 @@ def main(argv: list[str] | None = None) -> dict:
     sides["b"] = load(args.checkpoint_b or args.checkpoint, overrides)
     size = sides["a"][0].config.image_features[sides["a"][0].config.camera_key].shape[-1]
     start, rows = time.time(), []
-    for env, text, seed in alignment.tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
+    for env, text, seed in alignment.tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size,
+                                                       args.layout_seed):
         outcome = {}
         for side in ("a", "b"):
             policy, pre, post = sides[side]
@@ -124,7 +125,8 @@ def main(argv: list[str] | None = None) -> dict:
               "gained": gained, "lost": lost, "mcnemar_p": mcnemar_p(len(gained), len(lost)),
               "command": shlex.join(["python", "benchmarks/tabletop_paired_loop.py", *(sys.argv[1:] if argv is None else argv)]),
               "checkpoint": str(ckpt.relative_to(REPO)) if ckpt.is_relative_to(REPO) else str(ckpt),
-              "episodes_per_instruction": args.episodes_per_instruction, "seed": args.seed, "max_steps": args.max_steps,
+              "episodes_per_instruction": args.episodes_per_instruction, "seed": args.seed, "layout_seed": args.layout_seed,
+              "max_steps": args.max_steps,
               "seconds": round(time.time() - start, 1), "episodes": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")

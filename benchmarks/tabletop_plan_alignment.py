@@ -280,15 +280,19 @@ def add_episode_arguments(ap: argparse.ArgumentParser) -> None:
                     help="comma-separated tabletop instructions or split names (train, test_seen, test_unseen)")
     ap.add_argument("--episodes-per-instruction", type=int, default=1)
     ap.add_argument("--seed", type=int, default=1000, help="reset seed of each instruction's first episode (episode k: seed+k)")
+    ap.add_argument("--layout-seed", choices=("episode", "instruction"), default="episode",
+                    help="the env's layout_seed: 'episode' (the recorded benchmark: colour-swapped instructions share a "
+                         "seed's geometry) or 'instruction' (every instruction its own layouts)")
 
 
-def tabletop_episodes(texts: list[str], episodes_per_instruction: int, seed: int, image_size: int):
+def tabletop_episodes(texts: list[str], episodes_per_instruction: int, seed: int, image_size: int,
+                      layout_seed: str = "episode"):
     """Yield (env, instruction, seed) for every episode: episodes seed, seed+1, ... of each instruction, on one
     `RoboDreamerTabletopEnv` per instruction (closed after its episodes); the caller resets it."""
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
 
     for text in texts:
-        env = RoboDreamerTabletopEnv(task=text, image_size=image_size)
+        env = RoboDreamerTabletopEnv(task=text, image_size=image_size, layout_seed=layout_seed)
         try:
             for k in range(episodes_per_instruction):
                 yield env, text, seed + k
@@ -332,7 +336,7 @@ def main(argv: list[str] | None = None) -> dict:
     torch.manual_seed(0)
     size = cfg.image_features[cfg.camera_key].shape[-1]
     start, rows = time.time(), []
-    for env, text, seed in tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size):
+    for env, text, seed in tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size, args.layout_seed):
         rows.append(score_episode(policy, pre, env, text, seed, oracle_maps=args.oracle_maps))
         r = rows[-1]
         print(f"{text:<45} seed {r['seed']}: model {'+' if r['aligned'] else '-'}  "
@@ -341,7 +345,7 @@ def main(argv: list[str] | None = None) -> dict:
     report = {**summarise(rows),
               "command": shlex.join(["python", "benchmarks/tabletop_plan_alignment.py", *(sys.argv[1:] if argv is None else argv)]),
               "checkpoint": str(ckpt.relative_to(REPO)) if ckpt.is_relative_to(REPO) else str(ckpt),
-              "instructions": texts, "episodes_per_instruction": args.episodes_per_instruction, "seed": args.seed,
+              "instructions": texts, "episodes_per_instruction": args.episodes_per_instruction, "seed": args.seed, "layout_seed": args.layout_seed,
               "horizon_frames": cfg.plan_frames, "frame_stride": cfg.frame_stride, "horizon_steps": cfg.plan_frames * cfg.frame_stride,
               "overrides": overrides, "plan_with": list(cfg.plan_with), "oracle_maps": args.oracle_maps, "guidance_scale": cfg.guidance_scale, "num_inference_steps": cfg.num_inference_steps,
               "seconds": round(time.time() - start, 1), "episodes": rows}

@@ -13,6 +13,7 @@ instruction of one episode (used by the demonstration writer).
 from __future__ import annotations
 
 import os
+import zlib
 
 # Headless rendering by default (EGL works on a CPU through Mesa); an explicit MUJOCO_GL wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -40,6 +41,7 @@ from .world import (
 )
 
 REWARD_TYPES = ("sparse", "progress")
+LAYOUT_SEEDS = ("episode", "instruction")
 PROGRESS_CAP = 0.99  # a "progress" reward below success, so max reward 1 still means success
 
 ACTION_DIM = 4
@@ -69,6 +71,11 @@ class RoboDreamerTabletopEnv(gym.Env):
         reward_type: ``"sparse"``, 1 on success else 0 (the benchmark's reward), or ``"progress"``:
             1 on success, else the fraction of the way done (`progress`), for graded comparisons where
             success is rare; lerobot-eval's ``max_rewards`` is then the best progress of an episode.
+        layout_seed: ``"episode"``, the layout drawn from the reset seed alone (the benchmark's recorded numbers):
+            the instruction's two blocks are placed first, so instructions of one template with the colours
+            swapped share their geometry at each seed and their outcomes are correlated; or ``"instruction"``,
+            drawn from the seed and the instruction's text together, so every instruction gets its own layouts
+            (independent episodes across instructions; the instruction of a split task is still drawn from the seed).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -85,8 +92,12 @@ class RoboDreamerTabletopEnv(gym.Env):
         render_mode: str = "rgb_array",
         goal_image_in_observation: bool = False,
         reward_type: str = "sparse",
+        layout_seed: str = "episode",
     ):
         super().__init__()
+        if layout_seed not in LAYOUT_SEEDS:
+            raise ValueError(f"layout_seed={layout_seed!r}: expected one of {LAYOUT_SEEDS}.")
+        self.layout_seed = layout_seed
         if reward_type not in REWARD_TYPES:
             raise ValueError(f"reward_type={reward_type!r}: expected one of {REWARD_TYPES}.")
         self.reward_type = reward_type
@@ -111,7 +122,7 @@ class RoboDreamerTabletopEnv(gym.Env):
         self.render_mode = render_mode
         self._init_kwargs = dict(
             image_size=image_size, n_distractors=n_distractors, max_displacement=max_displacement,
-            episode_length=episode_length, terminate_on_success=terminate_on_success,
+            episode_length=episode_length, terminate_on_success=terminate_on_success, layout_seed=layout_seed,
         )  # fmt: skip
         frame_space = gym.spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8)
         self.observation_space = gym.spaces.Dict(
@@ -168,6 +179,8 @@ class RoboDreamerTabletopEnv(gym.Env):
             self.instruction = parse_task(options["instruction"])
         else:
             self.instruction = self._instructions[int(rng.integers(len(self._instructions)))]
+        if self.layout_seed == "instruction":  # a stable hash (str hash() is salted per process)
+            rng = np.random.default_rng([self.episode_seed, zlib.crc32(self.instruction.text.encode())])
         layout = sample_layout(self.instruction, self.spec_world, rng)
 
         m, d = self.model, self.data

@@ -57,6 +57,9 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
     # "sparse" (1 on success) or "progress" (also partial credit: lerobot-eval's avg_max_reward becomes the
     # mean best progress per episode; see RoboDreamerTabletopEnv.progress). pc_success is the same for both.
     reward_type: str = "sparse"
+    # "episode" (the recorded benchmark) or "instruction": each instruction's layouts drawn from the seed and its
+    # text, so colour-swapped instructions stop sharing their geometry (see RoboDreamerTabletopEnv).
+    layout_seed: str = "episode"
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
@@ -70,6 +73,8 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
     def __post_init__(self):
         if self.fps != CONTROL_HZ:
             raise ValueError(f"fps={self.fps} is not supported: the tabletop env runs at {CONTROL_HZ} Hz.")
+        if self.layout_seed not in ("episode", "instruction"):
+            raise ValueError(f"layout_seed={self.layout_seed!r}: expected 'episode' or 'instruction'.")
         if self.max_instructions is not None and self.max_instructions < 1:
             raise ValueError(f"max_instructions={self.max_instructions} must be >= 1 (or None for all).")
         frame = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
@@ -90,6 +95,7 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
             "episode_length": self.episode_length,
             "goal_image_in_observation": self.goal_image,
             "reward_type": self.reward_type,
+            "layout_seed": self.layout_seed,
         }
 
     def instructions(self) -> list[str]:

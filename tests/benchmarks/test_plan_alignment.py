@@ -102,7 +102,28 @@ def test_set_builds_the_policy_with_config_fields_and_records_them(scoring, stil
     report = scoring.main(["--checkpoint", str(SHIPPED), "--instructions", TEXT, "--episodes-per-instruction", "1",
                            "--set", "component_weights=(2,1)", "--out", str(tmp_path / "w.json")])
     assert still_world_model.weights == [(2.0, 1.0)]  # a field read when the world model is built
-    assert report["overrides"] == {"component_weights": (2, 1)}
+    assert report["overrides"] == {"component_weights": (2, 1)} and report["layout_seed"] == "episode"
+
+
+def test_layout_seed_instruction_scores_the_instructions_own_layouts(scoring, still_world_model, tmp_path, monkeypatch):
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    layouts = []
+    reset = RoboDreamerTabletopEnv.reset
+
+    def recording_reset(self, *args, **kwargs):
+        out = reset(self, *args, **kwargs)
+        layouts.append((self.layout_seed, self.scene_state().positions[self.instruction.obj][:2].copy()))
+        return out
+
+    monkeypatch.setattr(RoboDreamerTabletopEnv, "reset", recording_reset)
+    for layout_seed in ("episode", "instruction"):
+        report = scoring.main(["--checkpoint", str(SHIPPED), "--instructions", TEXT, "--layout-seed", layout_seed,
+                               "--out", str(tmp_path / f"{layout_seed}.json")])
+        assert report["layout_seed"] == layout_seed
+    assert {mode for mode, _ in layouts} == {"episode", "instruction"}
+    first = {mode: xy for mode, xy in reversed(layouts)}  # each mode's first reset (the episode's own)
+    assert np.abs(first["episode"] - first["instruction"]).max() > 0.01
     with pytest.raises(SystemExit, match="no_such_field"):
         scoring.main(["--checkpoint", str(SHIPPED), "--instructions", TEXT, "--set", "no_such_field=1",
                       "--out", str(tmp_path / "never.json")])

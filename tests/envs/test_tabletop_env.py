@@ -93,7 +93,32 @@ def test_non_finite_action():
         env.step(np.array([np.nan, 0, 0, 0]))
 
 
+def test_layout_seed_instruction_gives_colour_swapped_instructions_their_own_layouts():
+    swapped = ("move red block near yellow block", "move green block near blue block")
+
+    def geometry(text, layout_seed, seed=1000):
+        env = RoboDreamerTabletopEnv(task=text, layout_seed=layout_seed)
+        env.reset(seed=seed)
+        ins, positions = env.instruction, env.scene_state().positions
+        env.close()
+        return np.r_[positions[ins.obj][:2], positions[ins.ref][:2]]
+
+    # the recorded benchmark: one seed, one geometry for the template, whichever colours it names
+    np.testing.assert_allclose(geometry(swapped[0], "episode"), geometry(swapped[1], "episode"), atol=1e-3)
+    own = [geometry(text, "instruction") for text in swapped]
+    assert np.abs(own[0] - own[1]).max() > 0.01
+    np.testing.assert_array_equal(own[0], geometry(swapped[0], "instruction"))  # still a function of the seed
+    assert np.abs(own[0] - geometry(swapped[0], "instruction", seed=1001)).max() > 0.01
+    env = RoboDreamerTabletopEnv(task=swapped[0], layout_seed="instruction")
+    obs, info = env.reset(seed=3, options={"goal_image": True})  # the goal's expert rollout replays this layout
+    assert not np.array_equal(info["goal_image"], obs["pixels"])
+    np.testing.assert_array_equal(env.render_goal(), info["goal_image"])
+    shared = RoboDreamerTabletopEnv(task=swapped[0])
+    assert not np.array_equal(shared.reset(seed=3, options={"goal_image": True})[1]["goal_image"], info["goal_image"])
+
+
 @pytest.mark.parametrize("kwargs, match", [
+    ({"task": TEXT, "layout_seed": "random"}, "layout_seed='random'"),
     ({"task": "fly red block home"}, "Unknown tabletop instruction"),
     ({"task": "validation"}, "Unknown split name 'validation'"),
     ({"task": TEXT, "n_distractors": 4}, "n_distractors=4"),  # more blocks than fit

@@ -26,7 +26,8 @@ def test_registered_config_and_features():
 
 @pytest.mark.parametrize("kwargs, match", [({"task": "test_typo"}, "Unknown split name 'test_typo'"),
                                            ({"task": "train", "fps": 30}, "fps=30"),
-                                           ({"task": "train", "max_instructions": 0}, "max_instructions=0")])
+                                           ({"task": "train", "max_instructions": 0}, "max_instructions=0"),
+                                           ({"task": "train", "layout_seed": "per_task"}, "layout_seed='per_task'")])
 def test_bad_config(kwargs, match):
     with pytest.raises(ValueError, match=match):
         RoboDreamerTabletopEnvConfig(**kwargs)
