@@ -106,12 +106,12 @@ def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator, aut
 
 
 def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int, degrade: str | None = None,
-                open_gripper: bool = False) -> dict:
+                open_gripper: bool = False, layout_seed: str = "episode") -> dict:
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
 
     cfg = policy.config
-    env = RoboDreamerTabletopEnv(task=text, image_size=image_size, reward_type="progress")
+    env = RoboDreamerTabletopEnv(task=text, image_size=image_size, reward_type="progress", layout_seed=layout_seed)
     try:
         obs, _ = env.reset(seed=seed)
         oracle = ExpertLookahead(env)
@@ -166,14 +166,14 @@ def parse_instructions(text: str) -> list[str]:
     return [ins.text for ins in resolve_task(text.strip(" ,"))]
 
 
-def plan_error(policy, pre, text: str, seed: int, image_size: int) -> dict:
+def plan_error(policy, pre, text: str, seed: int, image_size: int, layout_seed: str = "episode") -> dict:
     """The first plan of an episode vs the oracle plan: MSE per frame, all pixels and the oracle's changed ones."""
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
     from lerobot_robodreamer.planner import prepare_frames
 
     cfg = policy.config
-    env = RoboDreamerTabletopEnv(task=text, image_size=image_size)
+    env = RoboDreamerTabletopEnv(task=text, image_size=image_size, layout_seed=layout_seed)
     try:
         obs, _ = env.reset(seed=seed)
         oracle = ExpertLookahead(env)
@@ -208,6 +208,8 @@ def main() -> None:
     ap.add_argument("--instructions", default=None,
                     help="comma-separated instructions that replace the recipe's (one set, named 'custom')")
     ap.add_argument("--seed", type=int, default=None, help="reset seed of each instruction's first episode (default: the recipe's eval seed)")
+    ap.add_argument("--layout-seed", choices=("episode", "instruction"), default="episode",
+                    help="the env's layout_seed: 'episode' (recorded numbers) or 'instruction' (each instruction its own layouts)")
     ap.add_argument("--degrade", nargs="*", default=[], metavar="SPEC",
                     help="also run oracle plans made imperfect, one closed loop per SPEC: noise:SIGMA or blur:SIGMA "
                          "(reported as plans.oracle_<SPEC>, with the plan's MSE against the exact oracle plan)")
@@ -254,7 +256,7 @@ def main() -> None:
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
     image_size = policy.config.image_features[policy.config.camera_key].shape[-1]
     report = {"checkpoint": str(args.checkpoint.resolve().relative_to(REPO)) if args.checkpoint.resolve().is_relative_to(REPO) else str(args.checkpoint),
-              "recipe": args.recipe, "episodes_per_instruction": n, "seed": seed, "instructions": sets,
+              "recipe": args.recipe, "episodes_per_instruction": n, "seed": seed, "layout_seed": args.layout_seed, "instructions": sets,
               "command": " ".join(["python", *sys.argv]), "guidance_scale": policy.config.guidance_scale,
               "num_inference_steps": policy.config.num_inference_steps, "replan_every": policy.config.replan_every,
               "track_plan": policy.config.track_plan, "plan_lookahead": policy.config.plan_lookahead,
@@ -274,7 +276,8 @@ def main() -> None:
         for split, texts in sets.items():
             start = time.time()
             episodes = [run_episode(policy, pre, post, text, seed + k, plans, image_size, spec,
-                                    open_gripper=verb[text] in open_verbs) for text in texts for k in range(n)]
+                                    open_gripper=verb[text] in open_verbs, layout_seed=args.layout_seed)
+                        for text in texts for k in range(n)]
             wins = sum(ep["success"] for ep in episodes)
             per_set[split] = {"success": tr.rate(wins, len(episodes)),
                               "progress": tr.mean_ci([ep["best_progress"] for ep in episodes]),
@@ -288,7 +291,7 @@ def main() -> None:
     if args.plan_error:
         report["plan_error"] = {}
         for split, texts in sets.items():
-            rows = [plan_error(policy, pre, text, seed + k, image_size) for text in texts for k in range(n)]
+            rows = [plan_error(policy, pre, text, seed + k, image_size, args.layout_seed) for text in texts for k in range(n)]
             summary = {}
             for name in ("model", "no_change"):
                 for measure in ("mse", "mse_changed"):

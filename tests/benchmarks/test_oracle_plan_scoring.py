@@ -139,3 +139,26 @@ def test_autoencoder_dir_degrades_through_the_autoencoder_saved_there_whatever_t
     assert oracle_plans.parse_degrade(f"autoencoder:{tmp_path / 'ae'}") == ("autoencoder", 1.0)
     with pytest.raises(ValueError, match="not an autoencoder directory"):
         oracle_plans.parse_degrade(f"autoencoder:{tmp_path / 'missing'}")
+
+
+def test_layout_seed_reaches_every_episode_env_and_the_report(oracle_plans, tmp_path, monkeypatch):
+    import json
+    import sys
+
+    from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
+
+    modes = []
+    reset = RoboDreamerTabletopEnv.reset
+
+    def recording_reset(self, *args, **kwargs):
+        modes.append(self.layout_seed)
+        return reset(self, *args, **kwargs)
+
+    monkeypatch.setattr(RoboDreamerTabletopEnv, "reset", recording_reset)
+    out = tmp_path / "report.json"
+    monkeypatch.setattr(sys, "argv", ["tabletop_oracle_plans.py", "--checkpoint", str(SHIPPED), "--plans", "expert",
+                                      "--instructions", "pick red block", "--episodes-per-instruction", "1",
+                                      "--layout-seed", "instruction", "--out", str(out)])
+    oracle_plans.main()
+    assert json.loads(out.read_text())["layout_seed"] == "instruction"
+    assert modes and set(modes) == {"instruction"}
