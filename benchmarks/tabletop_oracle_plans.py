@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lerobot_robodreamer.envs.layout import LAYOUT_SEEDS
+
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -208,7 +210,7 @@ def main() -> None:
     ap.add_argument("--instructions", default=None,
                     help="comma-separated instructions that replace the recipe's (one set, named 'custom')")
     ap.add_argument("--seed", type=int, default=None, help="reset seed of each instruction's first episode (default: the recipe's eval seed)")
-    ap.add_argument("--layout-seed", choices=("episode", "instruction"), default="episode",
+    ap.add_argument("--layout-seed", choices=LAYOUT_SEEDS, default="episode",
                     help="the env's layout_seed: 'episode' (recorded numbers) or 'instruction' (each instruction its own layouts)")
     ap.add_argument("--degrade", nargs="*", default=[], metavar="SPEC",
                     help="also run oracle plans made imperfect, one closed loop per SPEC: noise:SIGMA or blur:SIGMA "

@@ -41,7 +41,8 @@ def sibling(name: str):
 
 def parse_overrides(items: list[str]) -> dict:
     """["key=value", ...] -> {key: value}: the recipes' reader of config fields (checkpoint_files.parse_fields), so
-    `true` is a boolean as in LeRobot's flags and a bare word stays a string; B's config checks the keys later."""
+    `true` is a boolean as in LeRobot's flags and a bare word stays a string; B's config checks the keys when it is
+    built (`tabletop_plan_alignment.load_policy`)."""
     return sibling("tabletop_plan_alignment").parse_config_fields(items)
 
 
@@ -97,13 +98,10 @@ def main(argv: list[str] | None = None) -> dict:
         policy, pre = alignment.load_policy(checkpoint, overrides)
         return policy, pre, make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))[1]
 
-    sides = {"a": load(args.checkpoint)}
-    unknown = [k for k in overrides if not hasattr(sides["a"][0].config, k)]
-    if unknown:
-        raise SystemExit(f"--set {unknown}: not fields of {type(sides['a'][0].config).__name__}")
+    # B is built with the overrides (refused by name if not config fields), so fields the network reads when it is
+    # built take effect too
+    sides = {"b": load(args.checkpoint_b or args.checkpoint, overrides), "a": load(args.checkpoint)}
     a_config = {k: getattr(sides["a"][0].config, k) for k in overrides}
-    # B is built with the overrides, so fields the network reads when it is built take effect too
-    sides["b"] = load(args.checkpoint_b or args.checkpoint, overrides)
     size = sides["a"][0].config.image_features[sides["a"][0].config.camera_key].shape[-1]
     start, rows = time.time(), []
     for env, text, seed in alignment.tabletop_episodes(texts, args.episodes_per_instruction, args.seed, size,

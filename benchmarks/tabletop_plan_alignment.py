@@ -35,6 +35,8 @@ import sys
 import time
 from pathlib import Path
 
+from lerobot_robodreamer.envs.layout import LAYOUT_SEEDS
+
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_CHECKPOINT = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
 
@@ -71,8 +73,6 @@ def parse_instructions(text: str) -> list[str]:
 
 def parse_config_fields(items: list[str]) -> dict:
     """["key=value", ...] -> {key: value}, read as the recipes read config fields (`checkpoint_files.parse_fields`)."""
-    import importlib.util
-
     spec = importlib.util.spec_from_file_location("checkpoint_files", REPO / "benchmarks" / "recipes" / "checkpoint_files.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -280,7 +280,7 @@ def add_episode_arguments(ap: argparse.ArgumentParser) -> None:
                     help="comma-separated tabletop instructions or split names (train, test_seen, test_unseen)")
     ap.add_argument("--episodes-per-instruction", type=int, default=1)
     ap.add_argument("--seed", type=int, default=1000, help="reset seed of each instruction's first episode (episode k: seed+k)")
-    ap.add_argument("--layout-seed", choices=("episode", "instruction"), default="episode",
+    ap.add_argument("--layout-seed", choices=LAYOUT_SEEDS, default="episode",
                     help="the env's layout_seed: 'episode' (the recorded benchmark: colour-swapped instructions share a "
                          "seed's geometry) or 'instruction' (every instruction its own layouts)")
 

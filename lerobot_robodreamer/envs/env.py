@@ -13,7 +13,6 @@ instruction of one episode (used by the demonstration writer).
 from __future__ import annotations
 
 import os
-import zlib
 
 # Headless rendering by default (EGL works on a CPU through Mesa); an explicit MUJOCO_GL wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -22,7 +21,7 @@ import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .layout import expert_target, plan_push, sample_layout
+from .layout import LAYOUT_SEEDS, expert_target, instruction_layout_rng, plan_push, sample_layout
 from .split import resolve_task
 from .tasks import LIFT_MIN_HEIGHT, Instruction, SceneState, check_success, parse_task
 from .world import (
@@ -41,7 +40,6 @@ from .world import (
 )
 
 REWARD_TYPES = ("sparse", "progress")
-LAYOUT_SEEDS = ("episode", "instruction")
 PROGRESS_CAP = 0.99  # a "progress" reward below success, so max reward 1 still means success
 
 ACTION_DIM = 4
@@ -179,8 +177,8 @@ class RoboDreamerTabletopEnv(gym.Env):
             self.instruction = parse_task(options["instruction"])
         else:
             self.instruction = self._instructions[int(rng.integers(len(self._instructions)))]
-        if self.layout_seed == "instruction":  # a stable hash (str hash() is salted per process)
-            rng = np.random.default_rng([self.episode_seed, zlib.crc32(self.instruction.text.encode())])
+        if self.layout_seed == "instruction":
+            rng = instruction_layout_rng(self.episode_seed, self.instruction.text)
         layout = sample_layout(self.instruction, self.spec_world, rng)
 
         m, d = self.model, self.data

@@ -8,6 +8,7 @@ and an initial state that does not already satisfy the instruction.
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,10 @@ from .world import (
     WORKSPACE_HALF,
     WorldSpec,
 )
+
+LAYOUT_SEEDS = ("episode", "instruction")  # how a reset seed draws the layout (RoboDreamerTabletopEnv's layout_seed)
+
+
 
 MIN_BLOCK_SEP = 0.10  # centre distance between any two blocks at the start (a 2 cm gap)
 TARGET_CLEARANCE = 0.12  # other blocks' distance from X's destination (room to put X down)
@@ -166,6 +171,12 @@ def _free_spots(rng, bowl: np.ndarray, placed: dict[str, np.ndarray]) -> list[np
     for q in placed.values():
         ok &= np.linalg.norm(xy - q[:2], axis=1) >= MIN_BLOCK_SEP
     return [np.r_[p, BLOCK_HALF] for p in xy[ok]]
+
+
+def instruction_layout_rng(seed: int, instruction: str) -> np.random.Generator:
+    """The layout's random stream under layout_seed="instruction": the seed and the instruction's text together, so
+    colour-swapped instructions stop sharing a seed's geometry (crc32: str hash() is salted per process)."""
+    return np.random.default_rng([seed, zlib.crc32(instruction.encode())])
 
 
 def sample_layout(ins: Instruction, spec: WorldSpec, rng: np.random.Generator) -> Layout:

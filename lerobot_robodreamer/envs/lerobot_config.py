@@ -23,6 +23,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import _LazyAsyncVectorEnv, freeze_after_episode_end
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
+from .layout import LAYOUT_SEEDS
 from .split import DEFAULT_SPLIT, resolve_task
 from .world import CONTROL_HZ
 
@@ -73,8 +74,8 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
     def __post_init__(self):
         if self.fps != CONTROL_HZ:
             raise ValueError(f"fps={self.fps} is not supported: the tabletop env runs at {CONTROL_HZ} Hz.")
-        if self.layout_seed not in ("episode", "instruction"):
-            raise ValueError(f"layout_seed={self.layout_seed!r}: expected 'episode' or 'instruction'.")
+        if self.layout_seed not in LAYOUT_SEEDS:
+            raise ValueError(f"layout_seed={self.layout_seed!r}: expected one of {LAYOUT_SEEDS}.")
         if self.max_instructions is not None and self.max_instructions < 1:
             raise ValueError(f"max_instructions={self.max_instructions} must be >= 1 (or None for all).")
         frame = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
