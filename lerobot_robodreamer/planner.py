@@ -106,6 +106,31 @@ class RoboDreamerPlanner(nn.Module):
         is_pad = None if action_is_pad is None else action_is_pad.reshape(b * pairs, self.frame_stride)
         return masked_action_mse(pred, target, is_pad)
 
+    def plan_target_inverse_dynamics_loss(self, frames: Tensor, targets: Tensor, gaps: Tensor, states: Tensor,
+                                          actions: Tensor, action_is_pad: Tensor | None,
+                                          instructions: list[str] | None = None) -> Tensor:
+        """The inverse dynamics on recorded plan targets (not in the paper): masked MSE over K pairs.
+
+        frames (B, K, C, H, W) and targets (B, K, C, H, W) in [-1, 1]: the real frame every `frame_stride` steps and
+        the plan frame the closed loop read there; gaps (B, K) long: how many plan frames ahead each target was;
+        states (B, K, S); actions (B, K*stride, A): the labels of the steps after each frame (the expert's, at the
+        loop's own states: `benchmarks/recipes/loop_dagger_demos.py`). Unlike `inverse_dynamics_loss` the second
+        frame is not the episode's own future: what the loop did next need not be what the label says, so only the
+        recorded plan frame is paired with the label."""
+        b, pairs = frames.shape[:2]
+        if targets.shape[:2] != (b, pairs) or gaps.shape != (b, pairs) or actions.shape[1] < pairs * self.frame_stride:
+            raise ValueError(f"plan targets (B, K, C, H, W), gaps (B, K) and actions (B, >= K*{self.frame_stride}, A) "
+                             f"must match frames (B, K, ...) = {tuple(frames.shape)}. Got {tuple(targets.shape)}, "
+                             f"{tuple(gaps.shape)}, {tuple(actions.shape)}.")
+        per_pair = None if instructions is None else [text for text in instructions for _ in range(pairs)]  # row-major
+        pred = self.inverse_dynamics(frames.reshape(b * pairs, *frames.shape[2:]),
+                                     targets.reshape(b * pairs, *targets.shape[2:]),
+                                     states[:, :pairs].reshape(b * pairs, -1), gaps.reshape(b * pairs), per_pair)
+        n = pairs * self.frame_stride
+        target = actions[:, :n].reshape(b * pairs, self.frame_stride, -1)
+        is_pad = None if action_is_pad is None else action_is_pad[:, :n].reshape(b * pairs, self.frame_stride)
+        return masked_action_mse(pred, target, is_pad)
+
     def state_inverse_dynamics_loss(self, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
                                     max_goal_gap: int = 1) -> Tensor:
         """states (B, K+1, S), actions (B, K*stride, A) -> masked MSE of `StateInverseDynamics` (not in the paper):

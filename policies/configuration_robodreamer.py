@@ -227,6 +227,12 @@ class RoboDreamerConfig(PreTrainedConfig):
     # Not in the paper, with idm_imagined_plan_weight: which frame of the imagined plan that loss pairs with the current
     # frame. 0 = the first (read at replan_every <= frame_stride); plan_frames - 1 = the last (track_plan's goal).
     idm_imagined_plan_frame: int = 0
+    # Training only, not in the paper: the dataset feature that holds, at every step, the plan frame the closed loop
+    # read there (an image feature, with `<key>_gap` the plan frames it was ahead), and whose `action` column is the
+    # label for it (the scripted expert's, at the loop's own states: benchmarks/recipes/loop_dagger_demos.py). Set,
+    # the inverse-dynamics loss pairs each real frame of the window with that plan frame instead of with the
+    # episode's own future (`RoboDreamerPlanner.plan_target_inverse_dynamics_loss`). None: the paper's real pairs.
+    idm_plan_target_key: str | None = None
     # Training only, not in the paper: the IDM reads (frame k, frame k + g) for g uniform in [1, idm_goal_gap]
     # (within the plan window) and learns the actions after frame k, so that it also heads for a plan frame further
     # ahead (`plan_lookahead`). 1 = consecutive frames only (the paper).

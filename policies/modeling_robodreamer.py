@@ -126,9 +126,17 @@ class RoboDreamerPolicy(PreTrainedPolicy):
             states = self._require(batch, OBS_STATE)[:, :k1]
             actions = self._require(batch, ACTION)
             instructions = self._tasks_and_components(batch, images.shape[0])[0] if cfg.idm_instruction else None
-            idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"),
-                                                          plan_noise=cfg.idm_plan_noise, max_goal_gap=cfg.idm_goal_gap,
-                                                          instructions=instructions)
+            if cfg.idm_plan_target_key:  # recorded plan frames and their labels (not in the paper)
+                k = cfg.plan_frames
+                targets = prepare_frames(self._require(batch, cfg.idm_plan_target_key)[:, :k], cfg.image_size)
+                gaps = self._require(batch, f"{cfg.idm_plan_target_key}_gap")[:, :k].reshape(images.shape[0], k)
+                idm_loss = self.planner.plan_target_inverse_dynamics_loss(
+                    frames[:, :k], targets, gaps.round().long(), states, actions, batch.get(f"{ACTION}_is_pad"),
+                    instructions=instructions)
+            else:
+                idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"),
+                                                              plan_noise=cfg.idm_plan_noise, max_goal_gap=cfg.idm_goal_gap,
+                                                              instructions=instructions)
             info["idm_loss"] = idm_loss.item()
             if cfg.idm_imagined_plan_weight > 0:  # the IDM on this world model's own plans (not in the paper)
                 tasks, components = self._tasks_and_components(batch, images.shape[0])
@@ -232,6 +240,24 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         return not cfg.track_plan or self._tracked_plan is None or \
             self._tracked_steps >= cfg.replan_every
 
+    def tracked_plan_target(self, steps: int) -> tuple[Tensor, Tensor]:
+        """``track_plan``: the plan frame the inverse dynamics reads `steps` control steps after the followed plan was
+        made, and how many plan frames ahead of the robot it is: ((B, C, H, W) in [-1, 1], (B,) long)."""
+        if self._tracked_plan is None:
+            raise RuntimeError("No plan is being followed: tracked_plan_target needs track_plan and a plan made.")
+        index, gap = self._tracked_index(steps)
+        return self._tracked_plan[:, :, index], torch.full((self._tracked_plan.shape[0],), gap, dtype=torch.long,
+                                                           device=self._tracked_plan.device)
+
+    def _tracked_index(self, steps: int) -> tuple[int, int]:
+        """(the followed plan's frame read `steps` steps after it was made, how many frames ahead of the robot)."""
+        last = self._tracked_plan.shape[2] - 1
+        passed = steps // self.config.frame_stride  # plan frames the robot has reached
+        index = min(passed + self.config.plan_lookahead, last)
+        # Plan frame `index` shows step (index + 1) * frame_stride of the plan; the robot is at step
+        # passed * frame_stride (or a little after it), so the target is this many frames ahead (read with idm_gap_input).
+        return index, index + 1 - passed
+
     @torch.no_grad()
     def _follow_tracked_plan(self, batch: dict[str, Tensor]) -> Tensor:
         """``track_plan``: (B, track_read_every, A) normalised actions from (the real current frame and state, the
@@ -242,16 +268,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         stages = self.super_resolution_stages()
         reader = stages[-1] if stages and cfg.cascade_actions_from == "last" else self
         frame = prepare_frames(image, reader.config.image_size)
-        last = self._tracked_plan.shape[2] - 1
-        passed = self._tracked_steps // cfg.frame_stride  # plan frames the robot has reached
-        index = min(passed + cfg.plan_lookahead, last)
-        target = self._tracked_plan[:, :, index]  # (B, C, H, W)
-        # Plan frame `index` shows step (index + 1) * frame_stride of the plan; the robot is at step
-        # passed * frame_stride (or a little after it), so the target is this many frames ahead (read with idm_gap_input).
-        gap = torch.full((frame.shape[0],), index + 1 - passed, dtype=torch.long, device=frame.device)
+        target, gap = self.tracked_plan_target(self._tracked_steps)
         read_every = cfg.track_read_every or cfg.frame_stride
         self._tracked_steps += read_every
         if cfg.act_from == "states":  # the planned state of the same plan frame, read by the state IDM
+            index = self._tracked_index(self._tracked_steps - read_every)[0]
             return self.planner.state_inverse_dynamics(state, self._tracked_states[:, index], gap)[:, :read_every]
         tasks = self._tasks_and_components(batch, frame.shape[0])[0] if cfg.idm_instruction else None
         return reader.planner.inverse_dynamics(frame, target, state, gap, tasks)[:, :read_every]

@@ -102,6 +102,8 @@ def _column(values: np.ndarray | list, type_: pa.DataType) -> pa.Array:
     if pa.types.is_fixed_size_list(type_):
         flat = pa.array(np.ascontiguousarray(values).reshape(-1), type=type_.value_type)
         return pa.FixedSizeListArray.from_arrays(flat, type=type_)
+    if isinstance(values, np.ndarray) and values.ndim == 2 and values.shape[1] == 1:
+        values = values.reshape(-1)  # LeRobot stores a shape-(1,) feature as a scalar column
     if isinstance(values, np.ndarray) and pa.types.is_floating(type_):
         values = values.astype(type_.to_pandas_dtype())  # LeRobot casts float64 timestamps the same way
     return pa.array(values, type=type_)

@@ -178,3 +178,25 @@ def test_instruction_vectors_start_at_zero_and_then_tell_a_push_from_a_carry():
     assert not torch.allclose(push, carry)
     with pytest.raises(ValueError, match="instruction"):
         reading(frames, frames, state, instructions=texts[:1])
+
+
+def test_plan_target_loss_is_the_real_pair_loss_when_the_targets_are_the_next_frames():
+    """`plan_target_inverse_dynamics_loss` pairs frame k with a recorded plan frame and the actions after frame k:
+    given the window's own next frames as targets (gap 1) it is `inverse_dynamics_loss` exactly; another target or
+    other labels change it, and mismatched shapes are refused by name."""
+    from lerobot_robodreamer.planner import RoboDreamerPlanner
+
+    torch.manual_seed(0)
+    planner = RoboDreamerPlanner(None, InverseDynamicsModel(state_dim=4, action_dim=4, actions_per_pair=2,
+                                                            backbone="small_cnn"), 2)
+    frames, states, actions = torch.rand(3, 4, 3, 16, 16) * 2 - 1, torch.randn(3, 4, 4), torch.randn(3, 6, 4)
+    is_pad = torch.zeros(3, 6, dtype=torch.bool)
+    is_pad[0, 4:] = True
+    real = planner.inverse_dynamics_loss(frames, states, actions, is_pad)
+    gaps = torch.ones(3, 3, dtype=torch.long)
+    recorded = planner.plan_target_inverse_dynamics_loss(frames[:, :3], frames[:, 1:], gaps, states, actions, is_pad)
+    torch.testing.assert_close(recorded, real)
+    other = planner.plan_target_inverse_dynamics_loss(frames[:, :3], frames[:, 1:].flip(0), gaps, states, actions, is_pad)
+    assert not torch.isclose(other, real)
+    with pytest.raises(ValueError, match=r"plan targets \(B, K, C, H, W\)"):
+        planner.plan_target_inverse_dynamics_loss(frames[:, :3], frames[:, 2:], gaps, states, actions, is_pad)

@@ -275,6 +275,46 @@ def test_plan_lookahead_reads_a_later_plan_frame_capped_at_the_last(monkeypatch)
         make_policy(plan_lookahead=1)  # without track_plan
 
 
+def test_tracked_plan_target_is_what_the_tracked_loop_reads(monkeypatch):
+    """The public read of the followed plan (what loop_dagger_demos.py records) agrees with `_follow_tracked_plan`."""
+    policy = make_policy(plan_frames=4, frame_stride=3, replan_every=12, track_plan=True, plan_lookahead=2)
+    reads = []
+    original = policy.planner.inverse_dynamics.forward
+    monkeypatch.setattr(policy.planner.inverse_dynamics, "forward",
+                        lambda a, b, s, g=None, i=None: reads.append((b.clone(), g.tolist())) or original(a, b, s, g, i))
+    with pytest.raises(RuntimeError, match="No plan is being followed"):
+        policy.tracked_plan_target(0)
+    for _ in range(12):
+        policy.select_action(observation())
+    for read, (target, gap) in enumerate(reads):
+        mine, my_gap = policy.tracked_plan_target(3 * read)
+        torch.testing.assert_close(mine, target)
+        assert my_gap.tolist() == gap
+
+
+def test_idm_plan_target_key_pairs_each_frame_with_its_recorded_plan_frame(monkeypatch):
+    """With `idm_plan_target_key` the IDM stage reads (window frame k, the recorded plan frame at k, its gap) and the
+    labels after frame k; the window's own future frames are never a target."""
+    policy = make_policy(train_parts=("inverse_dynamics",), idm_plan_target_key="observation.plan_target")
+    k = policy.config.plan_frames
+    batch = training_batch(policy)
+    batch["observation.plan_target"] = torch.rand(2, k + 1, 3, 16, 16)
+    batch["observation.plan_target_gap"] = torch.tensor([[2.0, 1.0, 2.0], [1.0, 1.0, 2.0]])
+    seen = []
+    original = policy.planner.inverse_dynamics.forward
+    monkeypatch.setattr(policy.planner.inverse_dynamics, "forward",
+                        lambda a, b, s, g=None, i=None: seen.append((b.clone(), g.tolist())) or original(a, b, s, g, i))
+    loss, info = policy(batch)
+    loss.backward()
+    (targets, gaps), = seen
+    expected = prepare_frames(batch["observation.plan_target"][:, :k], 16).reshape(2 * k, 3, 16, 16)
+    torch.testing.assert_close(targets, expected)
+    assert gaps == [2, 1, 1, 1] and info["idm_loss"] > 0
+    del batch["observation.plan_target_gap"]
+    with pytest.raises(KeyError, match="observation.plan_target_gap"):
+        policy(batch)
+
+
 def test_track_read_every_reads_the_real_frame_at_every_step_towards_the_same_plan_frame(monkeypatch):
     policy = make_policy(plan_frames=4, frame_stride=3, replan_every=6, track_plan=True, track_read_every=1)
     reads = []

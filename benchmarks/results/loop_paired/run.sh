@@ -20,6 +20,7 @@ R=benchmarks/results/loop_paired
 CHECKPOINT=${CHECKPOINT:-checkpoints/robodreamer_tabletop_cpu}
 SEED=${SEED:-1000}
 TAG=${TAG:-}
+LAYOUT_SEED=${LAYOUT_SEED:-episode}  # "instruction": each instruction's own layouts (envs/layout.py), files get _layouts
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
 declare -A FLAGS=(
   [guidance1]="--set guidance_scale=1.0"
@@ -30,6 +31,8 @@ declare -A FLAGS=(
   [replan16]="--set replan_every=16"
   [ddim20]="--set num_inference_steps=20"
   [lookahead5]="--set plan_lookahead=5"
+  [lookahead0]="--set plan_lookahead=0"
+  [lookahead3]="--set plan_lookahead=3"
   [raw_weights]="--set sample_with_ema=false"
   [select_grounding6]="--set plan_samples=6 --set plan_select=grounding"
   [select_grounding3]="--set plan_samples=3 --set plan_select=grounding"
@@ -42,14 +45,14 @@ declare -A FLAGS=(
   [release_medoid4]="--set plan_samples=4 --set stall_replan_steps=8 --set stall_replan_distance=0.24592864140306542 --set stall_gripper_closed_above=-0.3355390404501327 --set stall_release_distance=0.8332446691512394 --set stall_release_gripper=-1.3903311943108725"
   [release]="--set stall_replan_steps=8 --set stall_replan_distance=0.24592864140306542 --set stall_gripper_closed_above=-0.3355390404501327 --set stall_release_distance=0.8332446691512394 --set stall_release_gripper=-1.3903311943108725"
 )
-suffix=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
+suffix=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")$([ "$LAYOUT_SEED" = episode ] && echo "" || echo "_layouts")
 for name in ${SETTINGS:-guidance1 guidance1_5 guidance2 guidance2_5 guidance4 replan16 ddim20 lookahead5 raw_weights select_grounding6 select_grounding3}; do
   [ -n "${FLAGS[$name]:-}" ] || { echo "unknown setting $name: choose from ${!FLAGS[*]}" >&2; exit 2; }
   core=0
   for set in test_seen test_unseen; do
     # shellcheck disable=SC2086  # FLAGS holds a list of flags
     taskset -c $core $BIN/python benchmarks/tabletop_paired_loop.py --checkpoint "$CHECKPOINT" --instructions $set \
-      --episodes-per-instruction 3 --seed "$SEED" ${FLAGS[$name]} --out "$R/${TAG}${name}${suffix}_$set.json" \
+      --episodes-per-instruction 3 --seed "$SEED" --layout-seed "$LAYOUT_SEED" ${FLAGS[$name]} --out "$R/${TAG}${name}${suffix}_$set.json" \
       > "outputs/loop_paired_${TAG}${name}${suffix}_$set.log" 2>&1 &
     core=$((1 - core))
   done
