@@ -108,7 +108,7 @@ class RoboDreamerPlanner(nn.Module):
 
     def plan_target_inverse_dynamics_loss(self, frames: Tensor, targets: Tensor, gaps: Tensor, states: Tensor,
                                           actions: Tensor, action_is_pad: Tensor | None,
-                                          instructions: list[str] | None = None) -> Tensor:
+                                          instructions: list[str] | None = None, weights: Tensor | None = None) -> Tensor:
         """The inverse dynamics on recorded plan targets (not in the paper): masked MSE over K pairs.
 
         frames (B, K, C, H, W) and targets (B, K, C, H, W) in [-1, 1]: the real frame every `frame_stride` steps and
@@ -116,7 +116,9 @@ class RoboDreamerPlanner(nn.Module):
         states (B, K, S); actions (B, K*stride, A): the labels of the steps after each frame (the expert's, at the
         loop's own states: `benchmarks/recipes/loop_dagger_demos.py`). Unlike `inverse_dynamics_loss` the second
         frame is not the episode's own future: what the loop did next need not be what the label says, so only the
-        recorded plan frame is paired with the label."""
+        recorded plan frame is paired with the label. `weights` (B, K) in [0, 1], optional: each pair's weight (e.g.
+        whether its plan was aligned with the instruction, so that a label is never learnt from a plan it
+        contradicts); a pair of weight 0 counts as padding."""
         b, pairs = frames.shape[:2]
         if targets.shape[:2] != (b, pairs) or gaps.shape != (b, pairs) or actions.shape[1] < pairs * self.frame_stride:
             raise ValueError(f"plan targets (B, K, C, H, W), gaps (B, K) and actions (B, >= K*{self.frame_stride}, A) "
@@ -128,8 +130,14 @@ class RoboDreamerPlanner(nn.Module):
                                      states[:, :pairs].reshape(b * pairs, -1), gaps.reshape(b * pairs), per_pair)
         n = pairs * self.frame_stride
         target = actions[:, :n].reshape(b * pairs, self.frame_stride, -1)
-        is_pad = None if action_is_pad is None else action_is_pad[:, :n].reshape(b * pairs, self.frame_stride)
-        return masked_action_mse(pred, target, is_pad)
+        valid = torch.ones(b, n, dtype=pred.dtype, device=pred.device) if action_is_pad is None else \
+            (~action_is_pad[:, :n]).to(pred.dtype)
+        if weights is not None:
+            if weights.shape != (b, pairs):
+                raise ValueError(f"weights must be (B, K) = {(b, pairs)}, one per pair. Got {tuple(weights.shape)}.")
+            valid = valid * weights.to(pred.dtype).repeat_interleave(self.frame_stride, dim=1)
+        err = (pred - target).pow(2).mean(-1).reshape(b, n)
+        return (err * valid).sum() / valid.sum().clamp(min=1.0)
 
     def state_inverse_dynamics_loss(self, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
                                     max_goal_gap: int = 1) -> Tensor:

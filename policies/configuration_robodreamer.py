@@ -233,6 +233,9 @@ class RoboDreamerConfig(PreTrainedConfig):
     # the inverse-dynamics loss pairs each real frame of the window with that plan frame instead of with the
     # episode's own future (`RoboDreamerPlanner.plan_target_inverse_dynamics_loss`). None: the paper's real pairs.
     idm_plan_target_key: str | None = None
+    # With idm_plan_target_key: learn only from the pairs whose plan was aligned with the instruction (the dataset's
+    # `<key>_aligned` verdict as each pair's weight); false: from every pair.
+    idm_plan_target_aligned_only: bool = True
     # Training only, not in the paper: the IDM reads (frame k, frame k + g) for g uniform in [1, idm_goal_gap]
     # (within the plan window) and learns the actions after frame k, so that it also heads for a plan frame further
     # ahead (`plan_lookahead`). 1 = consecutive frames only (the paper).

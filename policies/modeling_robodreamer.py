@@ -130,9 +130,12 @@ class RoboDreamerPolicy(PreTrainedPolicy):
                 k = cfg.plan_frames
                 targets = prepare_frames(self._require(batch, cfg.idm_plan_target_key)[:, :k], cfg.image_size)
                 gaps = self._require(batch, f"{cfg.idm_plan_target_key}_gap")[:, :k].reshape(images.shape[0], k)
+                weights = None
+                if cfg.idm_plan_target_aligned_only:  # (B, K+1): only aligned plans teach
+                    weights = self._require(batch, f"{cfg.idm_plan_target_key}_aligned")[:, :k].reshape(images.shape[0], k)
                 idm_loss = self.planner.plan_target_inverse_dynamics_loss(
                     frames[:, :k], targets, gaps.round().long(), states, actions, batch.get(f"{ACTION}_is_pad"),
-                    instructions=instructions)
+                    instructions=instructions, weights=weights)
             else:
                 idm_loss = self.planner.inverse_dynamics_loss(frames, states, actions, batch.get(f"{ACTION}_is_pad"),
                                                               plan_noise=cfg.idm_plan_noise, max_goal_gap=cfg.idm_goal_gap,

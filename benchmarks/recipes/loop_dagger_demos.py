@@ -6,7 +6,8 @@
 Each episode runs the checkpoint's closed loop (its processors and `select_action`, as lerobot-eval does) for the
 tabletop's 80 steps on a training instruction, and records at every step what its inverse dynamics reads there: the
 real frame and state, and the plan frame the loop heads for (`RoboDreamerPolicy.tracked_plan_target`, with how many
-plan frames ahead it is), beside the scripted expert's action from that very state as the label. The expert reads
+plan frames ahead it is, and whether the colour detector finds the instruction in the plan's last frame), beside the
+scripted expert's action from that very state as the label. The expert reads
 its phase from the simulator state, so it can label any state the loop reaches (`envs/expert.py`). In a fraction
 `--expert-fraction` of the 4-step chunks the expert's actions are the ones executed (DAgger's mixing), so episodes
 also reach the later phases; otherwise the loop's own. In `--oracle-fraction` of the episodes the loop follows the
@@ -19,7 +20,10 @@ are (a carried block held over its goal, the plan drawing the same hover), no re
 label says it: from a hover, lower and let go, whatever the plan shows.
 
 The output is a LeRobotDataset v3 whose `action` is the expert's label and whose `observation.plan_target` (an image
-at the checkpoint's plan size) and `observation.plan_target_gap` are the loop's plan frame and its distance; train
+at the checkpoint's plan size), `observation.plan_target_gap` and `observation.plan_target_aligned` are the loop's plan
+frame, its distance and the plan's verdict. The IDM stage learns only from aligned plans: a label learnt from a plan
+that shows another block teaches the inverse dynamics to ignore its plan (session 34: without the weights the stage
+fell to 4/96 seen). Train
 with `--policy.idm_plan_target_key=observation.plan_target` (`benchmarks/recipes/idm_loop_dagger_cpu.sh`). The state
 and action statistics in `meta/stats.json` are the checkpoint's (as in `policy_recovery_demos.py`), and
 `meta/robodreamer_demos.json` records each episode's outcome under the loop.
@@ -45,6 +49,7 @@ def plan_target_features(size: int) -> dict:
     return {
         PLAN_TARGET: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
         f"{PLAN_TARGET}_gap": {"dtype": "float32", "shape": (1,), "names": ["plan_frames_ahead"]},
+        f"{PLAN_TARGET}_aligned": {"dtype": "float32", "shape": (1,), "names": ["plan_aligned"]},
     }
 
 
@@ -59,7 +64,9 @@ def loop_episode(policy, pre, post, env, text: str, seed: int, oracle_plans: boo
     import torch
     from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
+    from lerobot_robodreamer.envs.alignment import plan_alignment
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
+    from tabletop_plan_alignment import resize_frames
 
     cfg = policy.config
     expert = ExpertLookahead(env)
@@ -68,7 +75,7 @@ def loop_episode(policy, pre, post, env, text: str, seed: int, oracle_plans: boo
     generator = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng([seed, 34])
     obs = env.unwrapped._obs()
-    rows, since, expert_chunk, succeeded_at = [], 0, False, 0
+    rows, since, expert_chunk, succeeded_at, aligned = [], 0, False, 0, False
     try:
         for step in range(env.unwrapped._max_episode_steps):
             replans = policy.plans_next_step()
@@ -81,13 +88,18 @@ def loop_episode(policy, pre, post, env, text: str, seed: int, oracle_plans: boo
                                 dtype=np.float32).reshape(-1)
             since = 0 if replans else since
             target, gap = policy.tracked_plan_target(since)
+            if replans:  # the colour detector on the new plan's last frame, at the camera's size as the plan scorer
+                first = np.asarray(obs["pixels"], dtype=np.uint8)
+                last = to_uint8_image(policy.tracked_plan_target(cfg.replan_every - 1)[0])
+                aligned = plan_alignment(np.stack([first, resize_frames([last], first.shape[0])[0]]), text)["aligned"]
             since += 1
             label = expert.expert.act()  # the expert from this state (its phase read off the simulator)
             if step % cfg.frame_stride == 0:
                 expert_chunk = bool(rng.random() < expert_fraction)
             rows.append({OBS_IMAGE: np.asarray(obs["pixels"], dtype=np.uint8), OBS_STATE: obs["agent_pos"],
                          ACTION: np.asarray(label, dtype=np.float32), PLAN_TARGET: to_uint8_image(target),
-                         f"{PLAN_TARGET}_gap": np.array([gap.item()], dtype=np.float32)})
+                         f"{PLAN_TARGET}_gap": np.array([gap.item()], dtype=np.float32),
+                         f"{PLAN_TARGET}_aligned": np.array([float(aligned)], dtype=np.float32)})
             obs, _, _, _, info = env.step(label if expert_chunk else action)
             if info["is_success"] and not succeeded_at:
                 succeeded_at = step + 1

@@ -41,6 +41,9 @@ def test_the_expert_labels_the_loops_states_beside_the_plan_frame_it_reads(tmp_p
     # a plan every 32 steps, its last frame read: 8 frames ahead for 4 steps, then 7, ... 1, then a new plan
     first = gaps[starts[0]: starts[0] + record["records"][0]["frames"]]
     assert first[:8].tolist() == [8, 8, 8, 8, 7, 7, 7, 7] and set(first.tolist()) <= set(range(1, 9))
+    # the expert's look-ahead ends in the instructed relation: the detector passes its plans (one verdict per plan)
+    aligned = np.asarray(rows[f"{script.PLAN_TARGET}_aligned"]).reshape(-1)
+    assert set(aligned.tolist()) <= {0.0, 1.0} and aligned[starts[0]] == 1.0
     env = RoboDreamerTabletopEnv(task="train", image_size=64)
     for r, start in zip(record["records"], starts, strict=True):
         obs = env.reset(seed=episode_seed(r["episode"], 0, 5), options={"instruction": r["instruction"]})[0]

@@ -200,3 +200,14 @@ def test_plan_target_loss_is_the_real_pair_loss_when_the_targets_are_the_next_fr
     assert not torch.isclose(other, real)
     with pytest.raises(ValueError, match=r"plan targets \(B, K, C, H, W\)"):
         planner.plan_target_inverse_dynamics_loss(frames[:, :3], frames[:, 2:], gaps, states, actions, is_pad)
+    # a pair of weight 0 (its plan was not aligned) counts as padding; the weights are one per pair
+    weights = torch.ones(3, 3)
+    weights[1, 0] = 0
+    padded = is_pad.clone()
+    padded[1, :2] = True
+    torch.testing.assert_close(
+        planner.plan_target_inverse_dynamics_loss(frames[:, :3], frames[:, 1:], gaps, states, actions, is_pad, weights=weights),
+        planner.plan_target_inverse_dynamics_loss(frames[:, :3], frames[:, 1:], gaps, states, actions, padded))
+    with pytest.raises(ValueError, match="weights must be"):
+        planner.plan_target_inverse_dynamics_loss(frames[:, :3], frames[:, 1:], gaps, states, actions, is_pad,
+                                                  weights=torch.ones(3, 2))

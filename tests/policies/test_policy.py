@@ -295,7 +295,8 @@ def test_tracked_plan_target_is_what_the_tracked_loop_reads(monkeypatch):
 def test_idm_plan_target_key_pairs_each_frame_with_its_recorded_plan_frame(monkeypatch):
     """With `idm_plan_target_key` the IDM stage reads (window frame k, the recorded plan frame at k, its gap) and the
     labels after frame k; the window's own future frames are never a target."""
-    policy = make_policy(train_parts=("inverse_dynamics",), idm_plan_target_key="observation.plan_target")
+    policy = make_policy(train_parts=("inverse_dynamics",), idm_plan_target_key="observation.plan_target",
+                         idm_plan_target_aligned_only=False)
     k = policy.config.plan_frames
     batch = training_batch(policy)
     batch["observation.plan_target"] = torch.rand(2, k + 1, 3, 16, 16)
@@ -310,6 +311,12 @@ def test_idm_plan_target_key_pairs_each_frame_with_its_recorded_plan_frame(monke
     expected = prepare_frames(batch["observation.plan_target"][:, :k], 16).reshape(2 * k, 3, 16, 16)
     torch.testing.assert_close(targets, expected)
     assert gaps == [2, 1, 1, 1] and info["idm_loss"] > 0
+    # aligned only (the default): the plans' verdicts weigh the pairs; none aligned, nothing to learn from
+    policy.config.idm_plan_target_aligned_only = True
+    with pytest.raises(KeyError, match="observation.plan_target_aligned"):
+        policy(batch)
+    batch["observation.plan_target_aligned"] = torch.zeros(2, k + 1)
+    assert policy(batch)[0].item() == 0
     del batch["observation.plan_target_gap"]
     with pytest.raises(KeyError, match="observation.plan_target_gap"):
         policy(batch)
