@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# A world-model stage on the shipped loop's own states (not in the paper, session 34): the world model learns what
+# the expert does from where the composed checkpoint's closed loop, on its own plans, left the scene (hovering over a
+# goal, at the wrong block), beside the IDM's expert demonstrations so that the rest is kept.
+#   1. DEMOS recovery demonstrations with model-plan lead-ins (policy_recovery_demos.py --plans model: the loop for
+#      0-48 steps, then the expert finishing), half on each core (demonstration seeds DEMO_SEED, DEMO_SEED + 1);
+#   2. merged with the IDM's 2,000 demonstrations (IDM_DATA, default outputs/idm3/data, rebuilt by demos_cpu.sh);
+#   3. STEPS (default 400) of the world model alone from the checkpoint, with the fourth stage's flags
+#      (stage4_flags.sh), on the checkpoint's own frame autoencoder (export_autoencoder.py), seed SEED, on both cores.
+# Usage: bash benchmarks/recipes/world_model_loop_states_cpu.sh [OUT=outputs/wm_loop_states] [STEPS=400] [SEED=0]
+# Then pair it: benchmarks/results/wm_loop_states/README.md.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+OUT=${1:-outputs/wm_loop_states}
+STEPS=${2:-400}
+SEED=${3:-0}
+DEMOS=${DEMOS:-500}
+DEMO_SEED=${DEMO_SEED:-40}
+IDM_DATA=${IDM_DATA:-outputs/idm3/data}
+FROM=${FROM:-checkpoints/robodreamer_tabletop_cpu}
+BIN=.venv/bin
+export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
+# shellcheck source=benchmarks/recipes/stage4_flags.sh
+source benchmarks/recipes/stage4_flags.sh
+mkdir -p "$OUT"
+if [ ! -f "$OUT/data/meta/info.json" ]; then
+  bash benchmarks/recipes/demos_cpu.sh "$IDM_DATA"
+  for k in 0 1; do
+    [ -f "$OUT/loop$k/meta/info.json" ] || { rm -rf "$OUT/loop$k" "$OUT/loop$k.work"
+      taskset -c $k $BIN/python benchmarks/recipes/policy_recovery_demos.py --checkpoint "$FROM" --plans model \
+        --episodes $((DEMOS / 2)) --seed $((DEMO_SEED + k)) --output "$OUT/loop$k" > "$OUT/loop$k.log" 2>&1 & }
+  done
+  wait
+  rm -rf "$OUT/data"
+  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "$OUT/loop0" "$OUT/loop1" --statistics-from "$FROM"
+fi
+[ -f "$OUT/ae/latent_stats.json" ] || $BIN/python benchmarks/recipes/export_autoencoder.py "$FROM" "$OUT/ae"
+# shellcheck disable=SC2086  # STAGE4_FLAGS is a list of flags
+OMP_NUM_THREADS=2 AE="$OUT/ae" DATA="$OUT/data" FROM="$FROM" bash benchmarks/recipes/world_model_cpu.sh "$OUT" "$STEPS" \
+  compositional "$SEED" "$STEPS" $STAGE4_FLAGS --policy.grounding_shared=true
