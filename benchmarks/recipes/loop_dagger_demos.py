@@ -131,16 +131,14 @@ def main(argv: list[str] | None = None) -> Path:
 
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_robodreamer.dataset_meta import write_components_file
-    from lerobot_robodreamer.envs.demo_writer import ShardWriter, merge_shards
+    from lerobot_robodreamer.envs.demo_writer import ShardWriter
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
-    from lerobot_robodreamer.envs.make_demos import ROBOT_TYPE, dataset_features, episode_instruction, episode_seed
+    from lerobot_robodreamer.envs.make_demos import dataset_features, episode_instruction, episode_seed
     from lerobot_robodreamer.envs.split import resolve_task
 
     sys.path.insert(0, str(REPO / "benchmarks"))
     sys.path.insert(0, str(REPO / "benchmarks" / "recipes"))
-    from checkpoint_files import pin_dataset_statistics
-    from policy_recovery_demos import oracle_plans_module
+    from policy_recovery_demos import finish_dataset, oracle_plans_module
     from tabletop_plan_alignment import load_policy
 
     oracle_video = oracle_plans_module().oracle_video
@@ -177,10 +175,6 @@ def main(argv: list[str] | None = None) -> Path:
     finally:
         env.close()
     writer.close()
-    merge_shards([work / "shard-000000"], args.output, repo_id="local/robodreamer_tabletop_loop_dagger", fps=fps,
-                 robot_type=ROBOT_TYPE, tasks=tasks, features=features)
-    write_components_file(args.output, tasks)
-    pin_dataset_statistics(args.output, args.checkpoint)
     summary = {"checkpoint": str(args.checkpoint), "episodes": args.episodes, "seed": args.seed,
                "oracle_fraction": args.oracle_fraction, "expert_fraction": args.expert_fraction, "split": args.split,
                "seconds": round(time.time() - start, 1), "frames": sum(r["frames"] for r in records),
@@ -189,10 +183,8 @@ def main(argv: list[str] | None = None) -> Path:
                              for kind, o in (("model_plans", False), ("oracle_plans", True))},
                "command": " ".join(["python", "benchmarks/recipes/loop_dagger_demos.py", *(argv or sys.argv[1:])]),
                "records": records}
-    (args.output / "meta" / "robodreamer_demos.json").write_text(json.dumps(summary, indent=2) + "\n")
-    import shutil
-
-    shutil.rmtree(work)
+    finish_dataset(work, args.output, "local/robodreamer_tabletop_loop_dagger", fps, tasks, features, args.checkpoint,
+                   summary)
     print(f"Wrote {args.episodes} episodes ({summary['frames']} frames) to {args.output} in {summary['seconds']} s; "
           f"succeeded under the loop: {summary['succeeded']}")
     return args.output

@@ -78,6 +78,29 @@ def lead_in(policy, pre, post, env, text: str, steps: int, plans: str, generator
             del policy.planner.world_model.sample  # back to the real sampler
 
 
+def finish_dataset(work: Path, output: Path, repo_id: str, fps: int, tasks: list[str], features: dict,
+                   statistics_from: Path | None, summary: dict) -> None:
+    """The closed shard under `work` -> the LeRobotDataset `output`: its parsed components, the checkpoint's state and
+    action statistics (`statistics_from`, or None for the dataset's own) and `meta/robodreamer_demos.json`; `work`
+    is removed only once all of it is written."""
+    import shutil
+
+    from lerobot_robodreamer.dataset_meta import write_components_file
+    from lerobot_robodreamer.envs.demo_writer import merge_shards
+    from lerobot_robodreamer.envs.make_demos import ROBOT_TYPE
+
+    sys.path.insert(0, str(REPO / "benchmarks" / "recipes"))
+    from checkpoint_files import pin_dataset_statistics
+
+    merge_shards([work / "shard-000000"], output, repo_id=repo_id, fps=fps, robot_type=ROBOT_TYPE, tasks=tasks,
+                 features=features)
+    write_components_file(output, tasks)
+    if statistics_from is not None:
+        pin_dataset_statistics(output, statistics_from)
+    (output / "meta" / "robodreamer_demos.json").write_text(json.dumps(summary, indent=2) + "\n")
+    shutil.rmtree(work)
+
+
 def main(argv: list[str] | None = None) -> Path:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--checkpoint", type=Path, required=True, help="the policy whose closed loop leads in")
@@ -99,17 +122,13 @@ def main(argv: list[str] | None = None) -> Path:
     from lerobot.policies.factory import make_pre_post_processors
     from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
-    from lerobot_robodreamer.dataset_meta import write_components_file
-    from lerobot_robodreamer.envs.demo_writer import ShardWriter, merge_shards
+    from lerobot_robodreamer.envs.demo_writer import ShardWriter
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.expert import RETREAT_STEPS, record_expert
-    from lerobot_robodreamer.envs.make_demos import (MAX_ATTEMPTS, ROBOT_TYPE, dataset_features, episode_instruction,
-                                                     episode_seed)
+    from lerobot_robodreamer.envs.make_demos import MAX_ATTEMPTS, dataset_features, episode_instruction, episode_seed
     from lerobot_robodreamer.envs.split import resolve_task
 
     sys.path.insert(0, str(REPO / "benchmarks"))
-    sys.path.insert(0, str(REPO / "benchmarks" / "recipes"))
-    from checkpoint_files import pin_dataset_statistics
     from tabletop_plan_alignment import load_policy
 
     oracle_video = oracle_plans_module().oracle_video
@@ -156,11 +175,6 @@ def main(argv: list[str] | None = None) -> Path:
     finally:
         env.close()
     writer.close()
-    merge_shards([work / "shard-000000"], args.output, repo_id="local/robodreamer_tabletop_policy_recovery", fps=fps,
-                 robot_type=ROBOT_TYPE, tasks=tasks, features=dataset_features(size, False))
-    write_components_file(args.output, tasks)
-    if args.statistics == "checkpoint":
-        pin_dataset_statistics(args.output, args.checkpoint)
     kept = [r for r in records if r["expert_succeeded"]]
     summary = {"checkpoint": str(args.checkpoint), "plans": args.plans, "episodes": args.episodes, "seed": args.seed,
                "max_lead_in": args.max_lead_in, "split": args.split, "seconds": round(time.time() - start, 1),
@@ -169,10 +183,8 @@ def main(argv: list[str] | None = None) -> Path:
                "mean_lead_in": float(np.mean([r["lead_in"] for r in kept])),
                "command": " ".join(["python", "benchmarks/recipes/policy_recovery_demos.py", *(argv or sys.argv[1:])]),
                "records": records}
-    (args.output / "meta" / "robodreamer_demos.json").write_text(json.dumps(summary, indent=2) + "\n")
-    import shutil
-
-    shutil.rmtree(work)
+    finish_dataset(work, args.output, "local/robodreamer_tabletop_policy_recovery", fps, tasks, dataset_features(size, False),
+                   args.checkpoint if args.statistics == "checkpoint" else None, summary)
     print(f"Wrote {args.episodes} episodes to {args.output} in {summary['seconds']} s "
           f"({summary['expert_failed_attempts']} expert attempts failed after the loop and were retried)")
     return args.output
