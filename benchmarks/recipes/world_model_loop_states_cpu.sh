@@ -4,7 +4,9 @@
 # goal, at the wrong block), beside the IDM's expert demonstrations so that the rest is kept.
 #   1. DEMOS recovery demonstrations with model-plan lead-ins (policy_recovery_demos.py --plans model: the loop for
 #      0-48 steps, then the expert finishing), half on each core (demonstration seeds DEMO_SEED, DEMO_SEED + 1);
-#   2. merged with the IDM's 2,000 demonstrations (IDM_DATA, default outputs/idm3/data, rebuilt by demos_cpu.sh);
+#   2. merged with the IDM's 2,000 demonstrations (IDM_DATA, default outputs/idm3/data, rebuilt by demos_cpu.sh) and,
+#      with PUSHES=1, the fourth stage's 500 push demonstrations (outputs/pushdemos/data, world_model_push_stage_cpu.sh's
+#      command), which the stage otherwise forgets;
 #   3. STEPS (default 400) of the world model alone from the checkpoint, with the fourth stage's flags
 #      (stage4_flags.sh), on the checkpoint's own frame autoencoder (export_autoencoder.py), seed SEED, on both cores.
 # Usage: bash benchmarks/recipes/world_model_loop_states_cpu.sh [OUT=outputs/wm_loop_states] [STEPS=400] [SEED=0]
@@ -31,8 +33,15 @@ if [ ! -f "$OUT/data/meta/info.json" ]; then
         --episodes $((DEMOS / 2)) --seed $((DEMO_SEED + k)) --output "$OUT/loop$k" > "$OUT/loop$k.log" 2>&1 & }
   done
   wait
+  EXTRA=()
+  if [ "${PUSHES:-0}" = 1 ]; then
+    # shellcheck disable=SC2086  # STAGE4_DEMOS is a list of flags
+    [ -f outputs/pushdemos/data/meta/info.json ] || $BIN/robodreamer-make-demos --split "$(stage4_pushes)" --episodes 500 \
+      --seed 2 $STAGE4_DEMOS --output outputs/pushdemos/data
+    EXTRA=(outputs/pushdemos/data)
+  fi
   rm -rf "$OUT/data"
-  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "$OUT/loop0" "$OUT/loop1" --statistics-from "$FROM"
+  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "$OUT/loop0" "$OUT/loop1" "${EXTRA[@]}" --statistics-from "$FROM"
 fi
 [ -f "$OUT/ae/latent_stats.json" ] || $BIN/python benchmarks/recipes/export_autoencoder.py "$FROM" "$OUT/ae"
 # shellcheck disable=SC2086  # STAGE4_FLAGS is a list of flags
