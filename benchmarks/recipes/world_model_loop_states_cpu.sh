@@ -44,6 +44,10 @@ if [ ! -f "$OUT/data/meta/info.json" ]; then
   $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "$OUT/loop0" "$OUT/loop1" "${EXTRA[@]}" --statistics-from "$FROM"
 fi
 [ -f "$OUT/ae/latent_stats.json" ] || $BIN/python benchmarks/recipes/export_autoencoder.py "$FROM" "$OUT/ae"
+# COMPOSITION=monolithic (with FROM=checkpoints/monolithic_tabletop_cpu and its own loop's demonstrations) is the
+# paper's baseline's stage; the composed model adds the shared grounding canvas, as in its fourth stage.
+COMPOSITION=${COMPOSITION:-compositional}
+SHARED=$([ "$COMPOSITION" = compositional ] && echo "--policy.grounding_shared=true" || echo "")
 # shellcheck disable=SC2086  # STAGE4_FLAGS is a list of flags
 OMP_NUM_THREADS=2 AE="$OUT/ae" DATA="$OUT/data" FROM="$FROM" bash benchmarks/recipes/world_model_cpu.sh "$OUT" "$STEPS" \
-  compositional "$SEED" "$STEPS" $STAGE4_FLAGS --policy.grounding_shared=true
+  "$COMPOSITION" "$SEED" "$STEPS" $STAGE4_FLAGS $SHARED
