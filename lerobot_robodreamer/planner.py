@@ -32,12 +32,15 @@ def prepare_frames(images: Tensor, size: int) -> Tensor:
     return (flat.clamp(0, 1) * 2 - 1).reshape(*lead, flat.shape[1], size, size)
 
 
-def masked_action_mse(pred: Tensor, target: Tensor, is_pad: Tensor | None) -> Tensor:
-    """pred, target (N, T, A), is_pad (N, T) or None -> the MSE over the steps that are not padding."""
+def masked_action_mse(pred: Tensor, target: Tensor, is_pad: Tensor | None, weights: Tensor | None = None) -> Tensor:
+    """pred, target (N, T, A), is_pad (N, T) or None, weights (N, T) or None -> the (weighted) MSE over the steps
+    that are not padding; a step of weight 0 counts as padding."""
     err = (pred - target).pow(2).mean(-1)  # (N, T)
-    if is_pad is None:
+    if is_pad is None and weights is None:
         return err.mean()
-    valid = (~is_pad).to(err.dtype)
+    valid = torch.ones_like(err) if is_pad is None else (~is_pad).to(err.dtype)
+    if weights is not None:
+        valid = valid * weights.to(err.dtype)
     return (err * valid).sum() / valid.sum().clamp(min=1.0)
 
 
@@ -130,14 +133,12 @@ class RoboDreamerPlanner(nn.Module):
                                      states[:, :pairs].reshape(b * pairs, -1), gaps.reshape(b * pairs), per_pair)
         n = pairs * self.frame_stride
         target = actions[:, :n].reshape(b * pairs, self.frame_stride, -1)
-        valid = torch.ones(b, n, dtype=pred.dtype, device=pred.device) if action_is_pad is None else \
-            (~action_is_pad[:, :n]).to(pred.dtype)
+        is_pad = None if action_is_pad is None else action_is_pad[:, :n].reshape(b * pairs, self.frame_stride)
         if weights is not None:
             if weights.shape != (b, pairs):
                 raise ValueError(f"weights must be (B, K) = {(b, pairs)}, one per pair. Got {tuple(weights.shape)}.")
-            valid = valid * weights.to(pred.dtype).repeat_interleave(self.frame_stride, dim=1)
-        err = (pred - target).pow(2).mean(-1).reshape(b, n)
-        return (err * valid).sum() / valid.sum().clamp(min=1.0)
+            weights = weights.reshape(b * pairs, 1).expand(-1, self.frame_stride)  # each pair's weight on its steps
+        return masked_action_mse(pred, target, is_pad, weights)
 
     def state_inverse_dynamics_loss(self, states: Tensor, actions: Tensor, action_is_pad: Tensor | None,
                                     max_goal_gap: int = 1) -> Tensor:

@@ -249,17 +249,18 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         if self._tracked_plan is None:
             raise RuntimeError("No plan is being followed: tracked_plan_target needs track_plan and a plan made.")
         index, gap = self._tracked_index(steps)
-        return self._tracked_plan[:, :, index], torch.full((self._tracked_plan.shape[0],), gap, dtype=torch.long,
-                                                           device=self._tracked_plan.device)
+        return self._tracked_plan[:, :, index], gap
 
-    def _tracked_index(self, steps: int) -> tuple[int, int]:
-        """(the followed plan's frame read `steps` steps after it was made, how many frames ahead of the robot)."""
+    def _tracked_index(self, steps: int) -> tuple[int, Tensor]:
+        """(the followed plan's frame index read `steps` steps after it was made, (B,) long: how many frames ahead)."""
         last = self._tracked_plan.shape[2] - 1
         passed = steps // self.config.frame_stride  # plan frames the robot has reached
         index = min(passed + self.config.plan_lookahead, last)
         # Plan frame `index` shows step (index + 1) * frame_stride of the plan; the robot is at step
         # passed * frame_stride (or a little after it), so the target is this many frames ahead (read with idm_gap_input).
-        return index, index + 1 - passed
+        gap = torch.full((self._tracked_plan.shape[0],), index + 1 - passed, dtype=torch.long,
+                         device=self._tracked_plan.device)
+        return index, gap
 
     @torch.no_grad()
     def _follow_tracked_plan(self, batch: dict[str, Tensor]) -> Tensor:
@@ -271,11 +272,11 @@ class RoboDreamerPolicy(PreTrainedPolicy):
         stages = self.super_resolution_stages()
         reader = stages[-1] if stages and cfg.cascade_actions_from == "last" else self
         frame = prepare_frames(image, reader.config.image_size)
-        target, gap = self.tracked_plan_target(self._tracked_steps)
+        index, gap = self._tracked_index(self._tracked_steps)
+        target = self._tracked_plan[:, :, index]  # (B, C, H, W)
         read_every = cfg.track_read_every or cfg.frame_stride
         self._tracked_steps += read_every
         if cfg.act_from == "states":  # the planned state of the same plan frame, read by the state IDM
-            index = self._tracked_index(self._tracked_steps - read_every)[0]
             return self.planner.state_inverse_dynamics(state, self._tracked_states[:, index], gap)[:, :read_every]
         tasks = self._tasks_and_components(batch, frame.shape[0])[0] if cfg.idm_instruction else None
         return reader.planner.inverse_dynamics(frame, target, state, gap, tasks)[:, :read_every]

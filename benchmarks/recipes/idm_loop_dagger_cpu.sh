@@ -30,8 +30,7 @@ if [ ! -f "$OUT/data/meta/info.json" ]; then
   done
   wait
   tail -n 1 "$OUT/part0.log" "$OUT/part1.log"
-  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$OUT/part0" "$OUT/part1"
-  $BIN/python -c "import sys; sys.path.insert(0, 'benchmarks/recipes'); from checkpoint_files import pin_dataset_statistics as p; p('$OUT/data', '$FROM')"
+  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$OUT/part0" "$OUT/part1" --statistics-from "$FROM"
 fi
 OMP_NUM_THREADS=2 $BIN/lerobot-train --policy.path="$FROM" --policy.train_parts=[inverse_dynamics] \
   --policy.idm_plan_target_key=observation.plan_target \

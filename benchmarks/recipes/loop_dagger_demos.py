@@ -21,9 +21,9 @@ label says it: from a hover, lower and let go, whatever the plan shows.
 
 The output is a LeRobotDataset v3 whose `action` is the expert's label and whose `observation.plan_target` (an image
 at the checkpoint's plan size), `observation.plan_target_gap` and `observation.plan_target_aligned` are the loop's plan
-frame, its distance and the plan's verdict. The IDM stage learns only from aligned plans: a label learnt from a plan
-that shows another block teaches the inverse dynamics to ignore its plan (session 34: without the weights the stage
-fell to 4/96 seen). Train
+frame, its distance and the plan's verdict; by default the IDM stage learns only from aligned plans
+(`idm_plan_target_aligned_only`). Measured in session 34, it breaks the loop either way (4/96 and 8/96 seen, paired):
+the labels depend on the expert's memory and phase switches that the frames do not show. Train
 with `--policy.idm_plan_target_key=observation.plan_target` (`benchmarks/recipes/idm_loop_dagger_cpu.sh`). The state
 and action statistics in `meta/stats.json` are the checkpoint's (as in `policy_recovery_demos.py`), and
 `meta/robodreamer_demos.json` records each episode's outcome under the loop.
@@ -45,7 +45,7 @@ AFTER_SUCCESS = 4  # steps recorded after the task succeeds (the expert's retrea
 
 
 def plan_target_features(size: int) -> dict:
-    """The two recorded features beside `make_demos.dataset_features`: the plan frame and its gap."""
+    """The recorded features beside `make_demos.dataset_features`: the plan frame, its gap and the plan's verdict."""
     return {
         PLAN_TARGET: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
         f"{PLAN_TARGET}_gap": {"dtype": "float32", "shape": (1,), "names": ["plan_frames_ahead"]},
@@ -90,7 +90,7 @@ def loop_episode(policy, pre, post, env, text: str, seed: int, oracle_plans: boo
             target, gap = policy.tracked_plan_target(since)
             if replans:  # the colour detector on the new plan's last frame, at the camera's size as the plan scorer
                 first = np.asarray(obs["pixels"], dtype=np.uint8)
-                last = to_uint8_image(policy.tracked_plan_target(cfg.replan_every - 1)[0])
+                last = to_uint8_image(policy.tracked_plan_target(cfg.replan_every - 1)[0])  # the plan's last frame
                 aligned = plan_alignment(np.stack([first, resize_frames([last], first.shape[0])[0]]), text)["aligned"]
             since += 1
             label = expert.expert.act()  # the expert from this state (its phase read off the simulator)
