@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# A second training seed of the shipped loop-states world-model stage through lerobot-eval, on the README's four sets
+# (issue 19 asks for two training seeds). The checkpoint is the shipped one with the seed-1 stage's weights: the stage
+# trains the world model alone, so its inverse dynamics, statistics and loop are the shipped ones.
+#   KIND=composed (default): STAGE=outputs/wm_loop_states_p1, from
+#     PUSHES=1 bash benchmarks/recipes/world_model_loop_states_cpu.sh outputs/wm_loop_states_p1 800 1
+#   KIND=monolithic: STAGE=outputs/wm_loop_states_m1, from FROM=<the monolithic checkpoint before session 35's stage>
+#     COMPOSITION=monolithic PUSHES=1 bash benchmarks/recipes/world_model_loop_states_cpu.sh outputs/wm_loop_states_m1 800 1
+#     (git archive 0eab2d7 checkpoints/monolithic_tabletop_cpu | tar -x -C outputs/mono_before_s35), with data and ae
+#     linked to outputs/wm_loop_states_m's (the seed-0 stage's own demonstrations), as the composed seed 1 is to outputs/wm_loop_states_p's
+# Writes benchmarks/results/wm_loop_states/seed1/[seed2000|seed3000|layout_seed/]full_eval_<name>*.json; pool them with
+#   python benchmarks/full_eval_pooled.py robodreamer_tabletop_cpu monolithic_tabletop_cpu --results benchmarks/results/wm_loop_states/seed1
+set -euo pipefail
+cd "$(dirname "$0")/../../../.."
+KIND=${KIND:-composed}
+NAME=$([ "$KIND" = composed ] && echo robodreamer_tabletop_cpu || echo monolithic_tabletop_cpu)
+STAGE=${STAGE:-$([ "$KIND" = composed ] && echo outputs/wm_loop_states_p1 || echo outputs/wm_loop_states_m1)}
+CK=outputs/s35/ck/$KIND"_wm_seed1"
+R=benchmarks/results/wm_loop_states/seed1
+export OMP_NUM_THREADS=1
+rm -rf "$CK" && mkdir -p "$(dirname "$CK")" "$R"/{seed2000,seed3000,layout_seed}
+cp -r "checkpoints/$NAME" "$CK"
+cp "$STAGE/train/checkpoints/last/pretrained_model/model.safetensors" "$CK/"
+( RESULTS=$R taskset -c 0 bash benchmarks/recipes/full_eval_cpu.sh "$CK" $NAME 3
+  SEED=2000 RESULTS=$R/seed2000 taskset -c 0 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${NAME}_seed2000 3 ) &
+( SEED=3000 RESULTS=$R/seed3000 taskset -c 1 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${NAME}_seed3000 3
+  RESULTS=$R/layout_seed taskset -c 1 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${NAME}_layouts 3 --env.layout_seed=instruction ) &
+wait

@@ -1,0 +1,44 @@
+"""The four-set pooling of the full lerobot-eval reports: counts add up over sets and training-seed folders, and a
+missing set is named."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bench_scripts import load_benchmark
+
+
+@pytest.fixture(scope="module")
+def pooled():
+    return load_benchmark("full_eval_pooled")
+
+
+def write_sets(folder, name: str, unseen: list[int], seen: list[int]) -> None:
+    results = load_benchmark("tabletop_results")
+    for (label, pattern), u, s in zip(load_benchmark("full_eval_pooled").SETS.items(), unseen, seen):
+        path = folder / pattern.format(name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"test_unseen": {"success": results.rate(u, 93)},
+                                    "test_seen": {"success": results.rate(s, 96)}, "seed": label}))
+
+
+def test_sets_and_training_seed_folders_are_pooled(pooled, tmp_path):
+    write_sets(tmp_path / "a", "robodreamer_tabletop_cpu", [48, 44, 43, 43], [53, 44, 43, 43])
+    write_sets(tmp_path / "b", "robodreamer_tabletop_cpu", [42, 54, 36, 43], [59, 48, 42, 43])
+    one = pooled.pooled("robodreamer_tabletop_cpu", [tmp_path / "a"])
+    assert (one["test_unseen"]["successes"], one["test_unseen"]["n"]) == (178, 372)
+    assert one["test_seen"]["sets"]["1000 own layouts"] == (43, 96)
+    low, high = one["test_unseen"]["ci95"]
+    assert low < 178 / 372 < high
+    both = pooled.pooled("robodreamer_tabletop_cpu", [tmp_path / "a", tmp_path / "b"])
+    assert (both["test_seen"]["successes"], both["test_seen"]["n"]) == (375, 768)
+    assert both["test_unseen"]["sets"]["b: 2000"] == (54, 93)
+
+
+def test_a_missing_set_is_named(pooled, tmp_path):
+    write_sets(tmp_path, "monolithic_tabletop_cpu", [1, 2, 3, 4], [1, 2, 3, 4])
+    (tmp_path / "seed3000" / "full_eval_monolithic_tabletop_cpu_seed3000.json").unlink()
+    with pytest.raises(SystemExit, match="seed3000/full_eval_monolithic_tabletop_cpu_seed3000.json is missing"):
+        pooled.pooled("monolithic_tabletop_cpu", [tmp_path])
