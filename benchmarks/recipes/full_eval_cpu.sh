@@ -7,7 +7,9 @@
 #   benchmarks/results, whose full_eval_*.json are the README table's rows); SETS: the sets (default
 #   "test_unseen test_seen"; a screen may take test_unseen alone); SEED: the first episode seed (default 1000; another
 #   one is a second evaluation of the same checkpoint, on other episodes); BIN (default .venv/bin); DEVICE (default
-#   cpu: the policy's device); MAX_TASKS (the first N instructions of each set only: a smoke test, not a result).
+#   cpu: the policy's device); MAX_TASKS (the first N instructions of each set only: a smoke test, not a result);
+#   EVAL_DIR (default outputs/full_eval): the eval folders' parent. Two runs of one NAME at once (two training seeds
+#   named as the shipped checkpoint, into other RESULTS) need their own EVAL_DIR, or they share one folder.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 CKPT=${1:?usage: full_eval_cpu.sh CHECKPOINT NAME [EPISODES]}
@@ -19,15 +21,16 @@ SEED=${SEED:-1000}
 BIN=${BIN:-.venv/bin}
 DEVICE=${DEVICE:-cpu}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
-mkdir -p outputs/full_eval
+EVAL_DIR=${EVAL_DIR:-outputs/full_eval}
+mkdir -p "$EVAL_DIR"
 for SET in $SETS; do
   TASKS=$($BIN/python -c "from lerobot_robodreamer.envs.split import load_split; print(','.join(load_split()['$SET'][:${MAX_TASKS:-None}]))")
-  rm -rf "outputs/full_eval/${NAME}_$SET"
+  rm -rf "$EVAL_DIR/${NAME}_$SET"
   $BIN/lerobot-eval --policy.path="$CKPT" --policy.device="$DEVICE" --env.type=robodreamer_tabletop --env.task="$TASKS" \
     --eval.n_episodes="$EPISODES" --eval.batch_size=1 --eval.use_async_envs=false --seed="$SEED" \
-    --env.reward_type=progress --output_dir="outputs/full_eval/${NAME}_$SET" "${@:4}" > "outputs/full_eval/${NAME}_$SET.log" 2>&1
+    --env.reward_type=progress --output_dir="$EVAL_DIR/${NAME}_$SET" "${@:4}" > "$EVAL_DIR/${NAME}_$SET.log" 2>&1
 done
-DEVICE="$DEVICE" MAX_TASKS="${MAX_TASKS:-}" $BIN/python - "$CKPT" "$NAME" "$EPISODES" "$RESULTS" "$SETS" "$SEED" "${@:4}" <<'PY'
+EVAL_DIR="$EVAL_DIR" DEVICE="$DEVICE" MAX_TASKS="${MAX_TASKS:-}" $BIN/python - "$CKPT" "$NAME" "$EPISODES" "$RESULTS" "$SETS" "$SEED" "${@:4}" <<'PY'
 import importlib.util, json, os, sys
 from pathlib import Path
 ckpt, name, episodes, results_dir, sets, seed, flags = (sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4],
@@ -43,7 +46,7 @@ report = {"command": " ".join([*env,
                                 "bash benchmarks/recipes/full_eval_cpu.sh", ckpt, name, str(episodes), *flags]), "checkpoint": ckpt,
           "episodes_per_instruction": episodes, "seed": seed}
 for split in sets:
-    info = json.loads(Path(f"outputs/full_eval/{name}_{split}/eval_info.json").read_text())
+    info = json.loads(Path(os.environ["EVAL_DIR"], f"{name}_{split}", "eval_info.json").read_text())
     per_task = {t["task_group"]: t["metrics"] for t in info["per_task"]}  # one task group per instruction
     successes = sum(sum(map(bool, m["successes"])) for m in per_task.values())
     n = sum(len(m["successes"]) for m in per_task.values())

@@ -17,7 +17,7 @@ NAME=$([ "$KIND" = composed ] && echo robodreamer_tabletop_cpu || echo monolithi
 STAGE=${STAGE:-$([ "$KIND" = composed ] && echo outputs/wm_loop_states_p1 || echo outputs/wm_loop_states_m1)}
 CK=outputs/s35/ck/$KIND"_wm_seed1"
 R=benchmarks/results/wm_loop_states/seed1
-export OMP_NUM_THREADS=1
+export OMP_NUM_THREADS=1 EVAL_DIR=outputs/full_eval/wm_seed1  # its own eval folders: the shipped runs may go at the same time
 rm -rf "$CK" && mkdir -p "$(dirname "$CK")" "$R"/{seed2000,seed3000,layout_seed}
 cp -r "checkpoints/$NAME" "$CK"
 cp "$STAGE/train/checkpoints/last/pretrained_model/model.safetensors" "$CK/"
