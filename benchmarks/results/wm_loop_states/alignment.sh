@@ -3,8 +3,10 @@
 # tabletop_plan_alignment.py on every instruction, 3 episodes, seeds in SEEDS (default 1000 2000 3000; the default
 # layouts), for the checkpoints in NAMES (default composed and monolithic), on one core (CORE, default 1), ~45 s a set
 # -> alignment_shipped_<name>_seed<seed>_<set>.json. GUIDANCE=G samples at guidance scale G instead of the
-# checkpoint's (-> alignment_shipped_<name>_w<G>_seed<seed>_<set>.json).
-#   bash benchmarks/results/wm_loop_states/alignment.sh
+# checkpoint's (-> alignment_shipped_<name>_w<G>_seed<seed>_<set>.json). The composed checkpoint was read at 3.0 (its
+# guidance before session 35 shipped 2.0) and at 2.0; the monolithic one without GUIDANCE (it ships at 2.0).
+#   NAMES=monolithic_tabletop_cpu bash benchmarks/results/wm_loop_states/alignment.sh
+#   GUIDANCE=3.0 NAMES=robodreamer_tabletop_cpu bash benchmarks/results/wm_loop_states/alignment.sh
 #   GUIDANCE=2.0 NAMES=robodreamer_tabletop_cpu SEEDS=1000 bash benchmarks/results/wm_loop_states/alignment.sh
 set -euo pipefail
 cd "$(dirname "$0")/../../.."

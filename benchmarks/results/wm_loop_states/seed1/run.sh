@@ -13,6 +13,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../../../.."
 KIND=${KIND:-composed}
+case $KIND in composed|monolithic) ;; *) echo "KIND must be composed or monolithic, got '$KIND'" >&2; exit 2;; esac
 NAME=$([ "$KIND" = composed ] && echo robodreamer_tabletop_cpu || echo monolithic_tabletop_cpu)
 STAGE=${STAGE:-$([ "$KIND" = composed ] && echo outputs/wm_loop_states_p1 || echo outputs/wm_loop_states_m1)}
 CK=outputs/s35/ck/$KIND"_wm_seed1"
