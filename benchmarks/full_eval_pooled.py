@@ -7,7 +7,8 @@ Each set's report is the one `benchmarks/recipes/full_eval_cpu.sh` wrote (its "c
 DIR/full_eval_NAME.json, DIR/seed2000/full_eval_NAME_seed2000.json, DIR/seed3000/full_eval_NAME_seed3000.json and
 DIR/layout_seed/full_eval_NAME_layouts.json. Several DIRs (one per training seed, e.g. benchmarks/results and
 benchmarks/results/wm_loop_states/seed1) are pooled together. Prints each checkpoint's per-set counts and the pooled
-rate with its 95 % Wilson interval, then composed / monolithic on test_unseen when both are named. The episodes of one
+rate with its 95 % Wilson interval, then composed / monolithic on test_unseen when both are named; `--by-type` adds the
+pooled success per instruction type (move, push, pick from bowl, into bowl, stacking: "on"). The episodes of one
 set are not independent (instructions of one template share a layout at each seed), so the interval is too narrow.
 """
 
@@ -19,23 +20,38 @@ from pathlib import Path
 
 from tabletop_results import rate
 
+from lerobot_robodreamer.envs.split import split_instructions
+
 RESULTS = Path(__file__).resolve().parent / "results"
 SETS = {"1000": "full_eval_{}.json", "2000": "seed2000/full_eval_{}_seed2000.json",
         "3000": "seed3000/full_eval_{}_seed3000.json", "1000 own layouts": "layout_seed/full_eval_{}_layouts.json"}
 SPLITS = ("test_unseen", "test_seen")
 
 
-def pooled(name: str, folders: list[Path]) -> dict[str, dict]:
-    """{split: {"sets": {label: (k, n)}, **rate(k, n)}} over the four sets of every folder; a set's label gets its
-    folder's name when there are several folders."""
+def instruction_type(instruction) -> str:
+    """The README's instruction types: stacking ("on"), into bowl, else the verb (move, push, pick)."""
+    if instruction.relation == "on":
+        return "stacking"
+    return "into bowl" if instruction.relation == "into bowl" else instruction.verb
+
+
+def load_reports(name: str, folders: list[Path]) -> dict[str, dict]:
+    """{label: report} for the four sets of every folder; a set's label gets its folder's name when there are
+    several folders."""
     reports = {}
     for folder in folders:
         for label, pattern in SETS.items():
             path = Path(folder) / pattern.format(name)
             if not path.is_file():
                 raise SystemExit(f"{path} is missing: expected full_eval_cpu.sh's report of {name} on seeds {label} "
-                                 "(the commands are in the README's Results section).")
+                                 "(the commands are in docs/reproduce.md, 'The evaluation').")
             reports[f"{Path(folder).name}: {label}" if len(folders) > 1 else label] = json.loads(path.read_text())
+    return reports
+
+
+def pooled(name: str, folders: list[Path]) -> dict[str, dict]:
+    """{split: {"sets": {label: (k, n)}, **rate(k, n)}} over the four sets of every folder."""
+    reports = load_reports(name, folders)
     out = {}
     for split in SPLITS:
         try:
@@ -47,11 +63,31 @@ def pooled(name: str, folders: list[Path]) -> dict[str, dict]:
     return out
 
 
+def by_type(name: str, folders: list[Path]) -> dict[str, dict[str, tuple[int, int]]]:
+    """{split: {instruction type: (successes, episodes)}} over the four sets of every folder, from each report's
+    per-instruction successes ("succeeded", which omits instructions with none) and its episodes per instruction."""
+    out = {}
+    for split in SPLITS:
+        counts: dict[str, list[int]] = {}
+        for label, report in load_reports(name, folders).items():
+            succeeded, per = report[split].get("succeeded"), report.get("episodes_per_instruction")
+            if succeeded is None or per is None:
+                raise SystemExit(f"{name}'s report on seeds {label} has no per-instruction successes: expected "
+                                 "full_eval_cpu.sh's report, with 'succeeded' and 'episodes_per_instruction'.")
+            for instruction in split_instructions(split):
+                k_n = counts.setdefault(instruction_type(instruction), [0, 0])
+                k_n[0] += succeeded.get(instruction.text, 0)
+                k_n[1] += per
+        out[split] = {kind: (k, n) for kind, (k, n) in counts.items()}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("names", nargs="+", help="checkpoint names as full_eval_cpu.sh's NAME (e.g. robodreamer_tabletop_cpu)")
     ap.add_argument("--results", type=Path, nargs="+", default=[RESULTS],
                     help="the folder(s) holding the reports (default benchmarks/results); several are pooled")
+    ap.add_argument("--by-type", action="store_true", help="also the pooled success per instruction type")
     args = ap.parse_args()
     table = {name: pooled(name, args.results) for name in args.names}
     for name, splits in table.items():
@@ -60,6 +96,9 @@ def main() -> None:
             low, high = p["ci95"]
             print(f"{name} {split}: {p['successes']}/{p['n']} ({100 * p['rate']:.1f} %, [{100 * low:.1f}, {100 * high:.1f}]) "
                   f"over seeds {sets}")
+        if args.by_type:
+            for split, kinds in by_type(name, args.results).items():
+                print(f"  {split} by type: " + ", ".join(f"{kind} {k}/{n}" for kind, (k, n) in kinds.items()))
     if {"robodreamer_tabletop_cpu", "monolithic_tabletop_cpu"} <= table.keys():
         composed, mono = (table[n]["test_unseen"]["rate"] for n in ("robodreamer_tabletop_cpu", "monolithic_tabletop_cpu"))
         print(f"composed / monolithic on test_unseen: {composed / mono:.2f}x" if mono else "monolithic at 0 %: no ratio")

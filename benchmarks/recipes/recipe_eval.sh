@@ -2,7 +2,7 @@
 # The recipe's own evaluation of a shipped checkpoint (what its eval_info.json holds): lerobot-eval on the CPU recipe's
 # 8 unseen instructions x 2 episodes, seeds from 1000, batch 2, progress reward; the folder keeps the videos and
 # DEST/eval_info.json gets its summary (repository paths made relative).
-# Usage: bash benchmarks/recipes/recipe_eval.sh DEST EVAL_OUT   (idm_ship.sh calls it; the README's rebuild list after a config change)
+# Usage: bash benchmarks/recipes/recipe_eval.sh DEST EVAL_OUT   (idm_ship.sh calls it; the rebuild list of docs/reproduce.md after a config change)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 DEST=${1:?usage: recipe_eval.sh DEST EVAL_OUT}

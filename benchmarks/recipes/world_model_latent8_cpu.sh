@@ -3,7 +3,7 @@
 # The decoder's ceiling on oracle plans through the shipped 4 x 8 x 8 autoencoder loses stacking (1/9 seen, 8/18
 # unseen, read near) and an 8-channel one keeps it (7/9, 15/18; benchmarks/results/latent_ceiling/), at the same
 # training-step cost (benchmarks/results/world_model_throughput_latent8.json). The U-Net keeps its 8 x 8 grid; only
-# its input and output channels change. Every stage is the README's, with --policy.autoencoder_latent_channels=8:
+# its input and output channels change. Every stage is docs/reproduce.md's, with --policy.autoencoder_latent_channels=8:
 #   1. monolithic, from the pixel checkpoint of commit 940ee86, 3,000 steps of a 4,000-step schedule (STOP_AFTER);
 #   2. monolithic with role maps, from stage 1, 3,000 of 4,000 steps;
 #   3. from stage 2, composed (shared canvas) on core 0 and monolithic on core 1, 1,000 steps each;

@@ -8,7 +8,7 @@
 #      inverse dynamics, action statistics and closed-loop config stay the shipped ones);
 #   3. the two stages (14 min composed, 12 min monolithic), each shipped with world_model_cpu_ship.sh (the inverse
 #      dynamics kept, re-planning every 32 steps); the training log keeps the three stages and the IDM stages.
-# Usage: bash benchmarks/recipes/world_model_push_stage_cpu.sh. REVERT=0 (the README's rebuild, whose checkpoints hold
+# Usage: bash benchmarks/recipes/world_model_push_stage_cpu.sh. REVERT=0 (the rebuild of docs/reproduce.md, whose checkpoints hold
 #   the three-stage world models and the goal-gap IDM at this point) starts from the shipped checkpoints as they are.
 #   Then the README table:
 #   bash benchmarks/recipes/full_eval_cpu.sh checkpoints/robodreamer_tabletop_cpu robodreamer_tabletop_cpu 3 (and monolithic).

@@ -42,3 +42,29 @@ def test_a_missing_set_is_named(pooled, tmp_path):
     (tmp_path / "seed3000" / "full_eval_monolithic_tabletop_cpu_seed3000.json").unlink()
     with pytest.raises(SystemExit, match="seed3000/full_eval_monolithic_tabletop_cpu_seed3000.json is missing"):
         pooled.pooled("monolithic_tabletop_cpu", [tmp_path])
+
+
+def test_success_by_instruction_type_counts_every_instruction(pooled, tmp_path):
+    from lerobot_robodreamer.envs.split import split_instructions
+
+    write_sets(tmp_path, "robodreamer_tabletop_cpu", [0, 0, 0, 0], [0, 0, 0, 0])
+    stack = next(i.text for i in split_instructions("test_unseen") if i.relation == "on")
+    push = next(i.text for i in split_instructions("test_unseen") if i.verb == "push")
+    for path in tmp_path.rglob("*.json"):
+        report = json.loads(path.read_text())
+        report["episodes_per_instruction"] = 3
+        report["test_unseen"]["succeeded"] = {stack: 2, push: 1}
+        report["test_seen"]["succeeded"] = {}
+        path.write_text(json.dumps(report))
+    kinds = pooled.by_type("robodreamer_tabletop_cpu", [tmp_path])
+    n_stack = sum(i.relation == "on" for i in split_instructions("test_unseen"))
+    assert kinds["test_unseen"]["stacking"] == (8, 4 * 3 * n_stack)
+    assert kinds["test_unseen"]["push"][0] == 4
+    assert sum(n for _, n in kinds["test_seen"].values()) == 4 * 3 * len(split_instructions("test_seen"))
+    assert all(k == 0 for k, _ in kinds["test_seen"].values())
+
+
+def test_a_report_without_per_instruction_successes_is_named(pooled, tmp_path):
+    write_sets(tmp_path, "robodreamer_tabletop_cpu", [1, 2, 3, 4], [1, 2, 3, 4])
+    with pytest.raises(SystemExit, match="no per-instruction successes"):
+        pooled.by_type("robodreamer_tabletop_cpu", [tmp_path])
