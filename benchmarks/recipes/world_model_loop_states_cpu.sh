@@ -4,6 +4,9 @@
 # goal, at the wrong block), beside the IDM's expert demonstrations so that the rest is kept.
 #   1. DEMOS recovery demonstrations with model-plan lead-ins (policy_recovery_demos.py --plans model: the loop for
 #      0-48 steps, then the expert finishing), half on each core (demonstration seeds DEMO_SEED, DEMO_SEED + 1);
+#      LEADINS=DATASET instead reuses lead-in demonstrations already made (session 36: the recovery IDM stage's 500
+#      oracle-plan lead-ins, outputs/idm_recovery/recovery, which both models share and the chain has made by then, so
+#      the stage makes no demonstrations of its own and fits the 2.5-hour budget);
 #   2. merged with the IDM's 2,000 demonstrations (IDM_DATA, default outputs/idm3/data, rebuilt by demos_cpu.sh) and,
 #      with PUSHES=1, the fourth stage's 500 push demonstrations (outputs/pushdemos/data, world_model_push_stage_cpu.sh's
 #      command), which the stage otherwise forgets;
@@ -27,7 +30,11 @@ source benchmarks/recipes/stage4_flags.sh
 mkdir -p "$OUT"
 if [ ! -f "$OUT/data/meta/info.json" ]; then
   bash benchmarks/recipes/demos_cpu.sh "$IDM_DATA"
+  LOOPS=("$OUT/loop0" "$OUT/loop1")
+  [ -z "${LEADINS:-}" ] || LOOPS=("$LEADINS")
+  [ -z "${LEADINS:-}" ] || [ -f "$LEADINS/meta/info.json" ] || { echo "LEADINS=$LEADINS: not a LeRobotDataset (no meta/info.json); make it with idm_policy_recovery_cpu.sh" >&2; exit 2; }
   for k in 0 1; do
+    [ -z "${LEADINS:-}" ] || break
     [ -f "$OUT/loop$k/meta/info.json" ] || { rm -rf "$OUT/loop$k" "$OUT/loop$k.work"
       taskset -c $k $BIN/python benchmarks/recipes/policy_recovery_demos.py --checkpoint "$FROM" --plans model \
         --episodes $((DEMOS / 2)) --seed $((DEMO_SEED + k)) --output "$OUT/loop$k" > "$OUT/loop$k.log" 2>&1 & }
@@ -41,7 +48,7 @@ if [ ! -f "$OUT/data/meta/info.json" ]; then
     EXTRA=(outputs/pushdemos/data)
   fi
   rm -rf "$OUT/data"
-  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "$OUT/loop0" "$OUT/loop1" "${EXTRA[@]}" --statistics-from "$FROM"
+  $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$IDM_DATA" "${LOOPS[@]}" "${EXTRA[@]}" --statistics-from "$FROM"
 fi
 [ -f "$OUT/ae/latent_stats.json" ] || $BIN/python benchmarks/recipes/export_autoencoder.py "$FROM" "$OUT/ae"
 # COMPOSITION=monolithic (with FROM=checkpoints/monolithic_tabletop_cpu and its own loop's demonstrations) is the
