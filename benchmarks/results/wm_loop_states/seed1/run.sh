@@ -2,12 +2,14 @@
 # A second training seed of the shipped loop-states world-model stage through lerobot-eval, on the README's four sets
 # (issue 19 asks for two training seeds). The checkpoint is the shipped one with the seed-1 stage's weights: the stage
 # trains the world model alone, so its inverse dynamics, statistics and loop are the shipped ones.
-#   KIND=composed (default): STAGE=outputs/wm_loop_states_p1, from
-#     PUSHES=1 bash benchmarks/recipes/world_model_loop_states_cpu.sh outputs/wm_loop_states_p1 800 1
-#   KIND=monolithic: STAGE=outputs/wm_loop_states_m1, from FROM=<the monolithic checkpoint before session 35's stage>
-#     COMPOSITION=monolithic PUSHES=1 bash benchmarks/recipes/world_model_loop_states_cpu.sh outputs/wm_loop_states_m1 800 1
-#     (git archive 0eab2d7 checkpoints/monolithic_tabletop_cpu | tar -x -C outputs/mono_before_s35), with data and ae
-#     linked to outputs/wm_loop_states_m's (the seed-0 stage's own demonstrations), as the composed seed 1 is to outputs/wm_loop_states_p's
+#   KIND=composed (default): STAGE, default outputs/wm_leadins_c1 (the shipped stage of session 36), from
+#     LEADINS=outputs/idm_recovery/recovery FROM=<the composed checkpoint before the stage> PUSHES=1 \
+#       bash benchmarks/recipes/world_model_loop_states_cpu.sh outputs/wm_leadins_c1 600 1
+#     with data linked to outputs/wm_leadins_c's; session 35's stage on model-plan lead-ins was STAGE=outputs/wm_loop_states_p1
+#     (PUSHES=1 ... outputs/wm_loop_states_p1 800 1; its reports are in ../model_leadins/seed1);
+#   KIND=monolithic: STAGE, default outputs/wm_leadins_m1, the same with FROM=<the monolithic checkpoint before the
+#     stage> COMPOSITION=monolithic ... outputs/wm_leadins_m1 600 1 (session 35's: outputs/wm_loop_states_m1, 800 steps).
+#   The checkpoints before the stage: git archive 6d1c50c checkpoints/robodreamer_tabletop_cpu checkpoints/monolithic_tabletop_cpu.
 # Writes benchmarks/results/wm_loop_states/seed1/[seed2000|seed3000|layout_seed/]full_eval_<name>*.json; pool them with
 #   python benchmarks/full_eval_pooled.py robodreamer_tabletop_cpu monolithic_tabletop_cpu --results benchmarks/results/wm_loop_states/seed1
 set -euo pipefail
@@ -15,7 +17,7 @@ cd "$(dirname "$0")/../../../.."
 KIND=${KIND:-composed}
 case $KIND in composed|monolithic) ;; *) echo "KIND must be composed or monolithic, got '$KIND'" >&2; exit 2;; esac
 NAME=$([ "$KIND" = composed ] && echo robodreamer_tabletop_cpu || echo monolithic_tabletop_cpu)
-STAGE=${STAGE:-$([ "$KIND" = composed ] && echo outputs/wm_loop_states_p1 || echo outputs/wm_loop_states_m1)}
+STAGE=${STAGE:-$([ "$KIND" = composed ] && echo outputs/wm_leadins_c1 || echo outputs/wm_leadins_m1)}
 CK=outputs/s35/ck/$KIND"_wm_seed1"
 R=benchmarks/results/wm_loop_states/seed1
 export OMP_NUM_THREADS=1 EVAL_DIR=outputs/full_eval/wm_seed1  # its own eval folders: the shipped runs may go at the same time
