@@ -66,10 +66,11 @@ def pooled(name: str, folders: list[Path]) -> dict[str, dict]:
 def by_type(name: str, folders: list[Path]) -> dict[str, dict[str, tuple[int, int]]]:
     """{split: {instruction type: (successes, episodes)}} over the four sets of every folder, from each report's
     per-instruction successes ("succeeded", which omits instructions with none) and its episodes per instruction."""
+    reports = load_reports(name, folders)
     out = {}
     for split in SPLITS:
         counts: dict[str, list[int]] = {}
-        for label, report in load_reports(name, folders).items():
+        for label, report in reports.items():
             succeeded, per = report[split].get("succeeded"), report.get("episodes_per_instruction")
             if succeeded is None or per is None:
                 raise SystemExit(f"{name}'s report on seeds {label} has no per-instruction successes: expected "

@@ -30,16 +30,18 @@ source benchmarks/recipes/stage4_flags.sh
 mkdir -p "$OUT"
 if [ ! -f "$OUT/data/meta/info.json" ]; then
   bash benchmarks/recipes/demos_cpu.sh "$IDM_DATA"
-  LOOPS=("$OUT/loop0" "$OUT/loop1")
-  [ -z "${LEADINS:-}" ] || LOOPS=("$LEADINS")
-  [ -z "${LEADINS:-}" ] || [ -f "$LEADINS/meta/info.json" ] || { echo "LEADINS=$LEADINS: not a LeRobotDataset (no meta/info.json); make it with idm_policy_recovery_cpu.sh" >&2; exit 2; }
-  for k in 0 1; do
-    [ -z "${LEADINS:-}" ] || break
-    [ -f "$OUT/loop$k/meta/info.json" ] || { rm -rf "$OUT/loop$k" "$OUT/loop$k.work"
-      taskset -c $k $BIN/python benchmarks/recipes/policy_recovery_demos.py --checkpoint "$FROM" --plans model \
-        --episodes $((DEMOS / 2)) --seed $((DEMO_SEED + k)) --output "$OUT/loop$k" > "$OUT/loop$k.log" 2>&1 & }
-  done
-  wait
+  if [ -n "${LEADINS:-}" ]; then
+    [ -f "$LEADINS/meta/info.json" ] || { echo "LEADINS=$LEADINS: not a LeRobotDataset (no meta/info.json); make it with idm_policy_recovery_cpu.sh" >&2; exit 2; }
+    LOOPS=("$LEADINS")
+  else
+    LOOPS=("$OUT/loop0" "$OUT/loop1")
+    for k in 0 1; do
+      [ -f "$OUT/loop$k/meta/info.json" ] || { rm -rf "$OUT/loop$k" "$OUT/loop$k.work"
+        taskset -c $k $BIN/python benchmarks/recipes/policy_recovery_demos.py --checkpoint "$FROM" --plans model \
+          --episodes $((DEMOS / 2)) --seed $((DEMO_SEED + k)) --output "$OUT/loop$k" > "$OUT/loop$k.log" 2>&1 & }
+    done
+    wait
+  fi
   EXTRA=()
   if [ "${PUSHES:-0}" = 1 ]; then
     # shellcheck disable=SC2086  # STAGE4_DEMOS is a list of flags

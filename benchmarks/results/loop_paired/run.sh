@@ -45,7 +45,6 @@ declare -A FLAGS=(
   [release_medoid4]="--set plan_samples=4 --set stall_replan_steps=8 --set stall_replan_distance=0.24592864140306542 --set stall_gripper_closed_above=-0.3355390404501327 --set stall_release_distance=0.8332446691512394 --set stall_release_gripper=-1.3903311943108725"
   # session 36, fewer DDIM steps (first plans align more at 5 than at 10 or 20; TAG=s36_ LAYOUT_SEED=instruction):
   [ddim5]="--set num_inference_steps=5"
-  [ddim3]="--set num_inference_steps=3"
   [release]="--set stall_replan_steps=8 --set stall_replan_distance=0.24592864140306542 --set stall_gripper_closed_above=-0.3355390404501327 --set stall_release_distance=0.8332446691512394 --set stall_release_gripper=-1.3903311943108725"
 )
 suffix=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")$([ "$LAYOUT_SEED" = episode ] && echo "" || echo "_layouts")

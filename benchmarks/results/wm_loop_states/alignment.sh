@@ -8,7 +8,8 @@
 #   NAMES=monolithic_tabletop_cpu bash benchmarks/results/wm_loop_states/alignment.sh
 #   GUIDANCE=3.0 NAMES=robodreamer_tabletop_cpu bash benchmarks/results/wm_loop_states/alignment.sh
 #   GUIDANCE=2.0 NAMES=robodreamer_tabletop_cpu SEEDS=1000 bash benchmarks/results/wm_loop_states/alignment.sh
-# STEPS=N samples with N DDIM steps instead of the checkpoint's 10 (-> ..._w<G>_s<N>_...; session 36's sampler screen).
+# STEPS=N samples with N DDIM steps instead of the checkpoint's (-> ..._w<G>_s<N>_...; session 36's sampler screen, read
+# at 10 steps, which the checkpoints then shipped; they ship 5 since: GUIDANCE=2.0 STEPS=5 names the shipped reading).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 R=benchmarks/results/wm_loop_states
