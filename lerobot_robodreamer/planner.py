@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lerobot_robodreamer.grounding import map_agreement
+from lerobot_robodreamer.plan_verifier import PlanVerifier
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
 from lerobot_robodreamer.world_model import VideoWorldModel
 
@@ -74,10 +75,11 @@ def medoid_index(videos: Tensor) -> Tensor:
 
 class RoboDreamerPlanner(nn.Module):
     def __init__(self, world_model: VideoWorldModel, inverse_dynamics: InverseDynamicsModel, frame_stride: int,
-                 state_inverse_dynamics: StateInverseDynamics | None = None):
+                 state_inverse_dynamics: StateInverseDynamics | None = None, verifier: PlanVerifier | None = None):
         super().__init__()
         self.world_model = world_model
         self.inverse_dynamics = inverse_dynamics
+        self.verifier = verifier  # chooses among sampled plans with select="verifier" (not in the paper)
         self.frame_stride = frame_stride
         self.state_inverse_dynamics = state_inverse_dynamics  # a state-planning world model's reader (None = none)
 
@@ -201,7 +203,8 @@ class RoboDreamerPlanner(nn.Module):
         condition_kwargs: ``goals`` / ``use_language`` of `VideoWorldModel.sample` (multimodal components).
         samples > 1: imagine that many plans per row in one batch and keep one per row, by `select`: "medoid"
         (`medoid_index`, the plan the others agree with) or "grounding" (the plan that best moves what the
-        world model's own grounding canvas points at, `grounding.map_agreement`).
+        world model's own grounding canvas points at, `grounding.map_agreement`) or "verifier" (the plan the
+        learned `PlanVerifier` scores highest over the row's components).
         """
         plans_states = self.world_model.state_channels > 0
         if plans_states:
@@ -231,8 +234,13 @@ class RoboDreamerPlanner(nn.Module):
                 best = map_agreement(videos_by_sample, frame, canvas).argmax(0)  # (B,)
             elif select == "medoid":
                 best = medoid_index(videos_by_sample)  # (B,)
+            elif select == "verifier":
+                if self.verifier is None:
+                    raise ValueError("select='verifier' needs a planner built with a PlanVerifier "
+                                     "(plan_select='verifier' in the config; robodreamer-train-verifier writes one).")
+                best = self.verifier.score(frame, videos_by_sample, components).argmax(0)  # (B,)
             else:
-                raise ValueError(f"select must be 'medoid' or 'grounding': got {select!r}.")
+                raise ValueError(f"select must be 'medoid', 'grounding' or 'verifier': got {select!r}.")
             rows = best * b + torch.arange(b, device=best.device)  # sample-major
             video = videos[rows]
             planned_states = None if planned_states is None else planned_states[rows]

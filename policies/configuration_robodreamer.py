@@ -282,8 +282,12 @@ class RoboDreamerConfig(PreTrainedConfig):
     # Not in the paper, with plan_samples > 1: "medoid" follows the plan the others agree with most
     # (`planner.medoid_index`); "grounding" the plan that best moves what the world model's own grounding maps point
     # at, from where the verb phrase's map says the object is to where the relation's map says it goes
-    # (`grounding.map_agreement`; needs grounding_target="roles").
+    # (`grounding.map_agreement`; needs grounding_target="roles"); "verifier" the plan a learned verifier scores
+    # highest, summed over the instruction's components (lerobot_robodreamer.plan_verifier; trained from
+    # demonstrations into a checkpoint by `robodreamer-train-verifier`, which sets these fields).
     plan_select: str = "medoid"
+    verifier_width: int = 32  # with plan_select="verifier": the verifier's first convolution's channels
+    verifier_dim: int = 64  # ... and its component embedding's size
     # Not in the paper, with track_plan: the inverse dynamics reads the plan frame this many frames beyond the next
     # one (capped at the plan's last frame), a subgoal further ahead. 0 = the next frame. Train the IDM with
     # idm_goal_gap > plan_lookahead for it.
@@ -409,8 +413,11 @@ class RoboDreamerConfig(PreTrainedConfig):
         if self.stall_release_distance > 0 and not self.stall_release_gripper < self.stall_gripper_closed_above:
             raise ValueError(f"stall_release_gripper is the open gripper command, below stall_gripper_closed_above. Got "
                              f"{self.stall_release_gripper=}, {self.stall_gripper_closed_above=}.")
-        if self.plan_select not in ("medoid", "grounding"):
-            raise ValueError(f"plan_select must be 'medoid' or 'grounding'. Got {self.plan_select=!r}.")
+        if self.plan_select not in ("medoid", "grounding", "verifier"):
+            raise ValueError(f"plan_select must be 'medoid', 'grounding' or 'verifier'. Got {self.plan_select=!r}.")
+        if self.plan_select == "verifier" and (self.verifier_width < 8 or self.verifier_width % 8 or self.verifier_dim < 1):
+            raise ValueError(f"verifier_width must be a multiple of 8 (its GroupNorm) and verifier_dim >= 1. Got "
+                             f"{self.verifier_width=}, {self.verifier_dim=}.")
         if self.plan_select == "grounding" and (self.grounding_target != "roles" or self.grounding_channels < 2):
             raise ValueError(f"plan_select='grounding' scores plans with the departure and arrival maps of "
                              f"grounding_target='roles'. Got {self.grounding_target=!r} "

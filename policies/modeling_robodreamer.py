@@ -41,6 +41,7 @@ from lerobot_robodreamer.grounding import GroundingMap
 from lerobot_robodreamer.image_conditioning import goal_sketch, make_goal_encoder, sketch_to_encoder_input
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
 from lerobot_robodreamer.perceiver import PerceiverResampler
+from lerobot_robodreamer.plan_verifier import PlanVerifier
 from lerobot_robodreamer.planner import RoboDreamerPlanner, prepare_frames
 from lerobot_robodreamer.stall import StallDetector
 from lerobot_robodreamer.text_encoding import make_text_encoder
@@ -540,4 +541,7 @@ def build_planner(config: RoboDreamerConfig) -> RoboDreamerPlanner:
     if config.plan_states:
         state_inverse_dynamics = StateInverseDynamics(config.robot_state_feature.shape[0], config.action_feature.shape[0],
                                                       config.frame_stride, config.idm_hidden_dim, config.plan_frames)
-    return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride, state_inverse_dynamics)
+    verifier = None
+    if config.plan_select == "verifier":  # its weights come from `robodreamer-train-verifier`, not lerobot-train
+        verifier = PlanVerifier(image_size=config.image_size, width=config.verifier_width, dim=config.verifier_dim)
+    return RoboDreamerPlanner(world_model, inverse_dynamics, config.frame_stride, state_inverse_dynamics, verifier)

@@ -19,11 +19,18 @@ case $KIND in composed|monolithic) ;; *) echo "KIND must be composed or monolith
 NAME=$([ "$KIND" = composed ] && echo robodreamer_tabletop_cpu || echo monolithic_tabletop_cpu)
 STAGE=${STAGE:-$([ "$KIND" = composed ] && echo outputs/wm_leadins_c1 || echo outputs/wm_leadins_m1)}
 CK=outputs/s35/ck/$KIND"_wm_seed1"
-R=benchmarks/results/wm_loop_states/seed1
+R=${R:-benchmarks/results/wm_loop_states/seed1}  # session 37: R=benchmarks/results/plan_verifier/seed1 for the verifier's checkpoints
 export OMP_NUM_THREADS=1 EVAL_DIR=outputs/full_eval/wm_seed1  # its own eval folders: the shipped runs may go at the same time
 rm -rf "$CK" && mkdir -p "$(dirname "$CK")" "$R"/{seed2000,seed3000,layout_seed}
 cp -r "checkpoints/$NAME" "$CK"
-cp "$STAGE/train/checkpoints/last/pretrained_model/model.safetensors" "$CK/"
+# The stage's world model; every tensor it does not train (the plan verifier's, written after the stage by
+# robodreamer-train-verifier) stays the shipped checkpoint's.
+.venv/bin/python - "$STAGE/train/checkpoints/last/pretrained_model/model.safetensors" "$CK/model.safetensors" <<'PY'
+import sys
+from safetensors.torch import load_file, save_file
+stage, shipped = load_file(sys.argv[1]), load_file(sys.argv[2])
+save_file({**shipped, **stage}, sys.argv[2], metadata={"format": "pt"})
+PY
 ( RESULTS=$R taskset -c 0 bash benchmarks/recipes/full_eval_cpu.sh "$CK" $NAME 3
   SEED=2000 RESULTS=$R/seed2000 taskset -c 0 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${NAME}_seed2000 3 ) &
 ( SEED=3000 RESULTS=$R/seed3000 taskset -c 1 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${NAME}_seed3000 3
