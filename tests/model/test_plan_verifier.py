@@ -163,3 +163,4 @@ def test_the_command_trains_on_demonstrations_and_writes_every_checkpoint(tmp_pa
     assert keys and all(torch.equal(a[k], b[k]) for k in keys)  # one verifier, written into both
     assert json.loads((checkpoints[1] / "config.json").read_text())["plan_samples"] == 4
     assert "robodreamer-train-verifier" in (checkpoints[0] / "training_log.txt").read_text().splitlines()[-1]
+

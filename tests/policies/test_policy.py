@@ -935,3 +935,35 @@ def test_plan_samples_keep_the_medoids_states():
     actions, video, states = policy.planner.plan(frame, torch.randn(2, 4), ["pick red block"] * 2,
                                                  [["pick red block"]] * 2, 3, 2, 2, 1.0, samples=3)
     assert video.shape == (2, 3, 2, 16, 16) and states.shape == (2, 2, 4) and actions.shape == (2, 3, 4)
+
+
+def test_plan_select_verifier_scores_every_sample_with_its_components_and_follows_the_best(monkeypatch):
+    from lerobot_policy_robodreamer.processor_robodreamer import parse_cached
+    from lerobot_robodreamer.plan_verifier import PlanVerifier
+
+    assert make_policy().planner.verifier is None  # built only when the config chooses by it
+    policy = make_policy(plan_samples=3, plan_select="verifier", verifier_width=8, verifier_dim=16,
+                         save_predicted_video=True)
+    verifier = policy.planner.verifier
+    assert isinstance(verifier, PlanVerifier) and verifier.convs[0].out_channels == 8
+    sampled, scored = [], []
+    original_sample, original_score = policy.planner.world_model.sample, verifier.score
+
+    def recording_sample(*args, **kwargs):
+        sampled.append(original_sample(*args, **kwargs))
+        return sampled[-1]
+
+    def rigged_score(first, videos, components):  # the real scores, then row 0 prefers sample 1 and row 1 sample 2
+        scored.append((videos, components, original_score(first, videos, components)))
+        return torch.tensor([[-3.0, -2.0], [-0.1, -5.0], [-1.0, -0.5]])
+
+    monkeypatch.setattr(policy.planner.world_model, "sample", recording_sample)
+    monkeypatch.setattr(verifier, "score", rigged_score)
+    policy.predict_action_chunk(observation(), generator=torch.Generator().manual_seed(0))
+    (videos,), ((by_sample, components, real),) = sampled, scored
+    assert by_sample.shape[:2] == (3, 2) and real.shape == (3, 2) and (real <= 0).all()
+    assert components == [list(parse_cached(t)) for t in TASKS]
+    followed = policy.last_predicted_latents
+    assert torch.equal(followed[0], videos[1 * 2 + 0]) and torch.equal(followed[1], videos[2 * 2 + 1])  # sample-major
+    with pytest.raises(ValueError, match="verifier_width must be a multiple of 8"):
+        make_policy(plan_select="verifier", verifier_width=12)
