@@ -85,10 +85,12 @@ def score_episode(policy, pre, post, env, text: str, seed: int, every: int, samp
 
             video = oracle_video(lookahead.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
             world_model.sample = lambda *a, _v=video, **k: _v
+            samples_per_plan, cfg.plan_samples = cfg.plan_samples, 1  # one oracle plan: nothing to choose among
             try:
                 oracle = chunk()
             finally:
                 del world_model.sample
+                cfg.plan_samples = samples_per_plan
             plans = [chunk(torch.Generator().manual_seed(seed * 1000 + step * 10 + k)) for k in range(samples)]
             expert_actions = np.stack(expert_actions)
             rows.append({"instruction": text, "seed": seed, "step": step,

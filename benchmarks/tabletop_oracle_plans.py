@@ -134,6 +134,7 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
                         plan_mse.append(float((imperfect - video).pow(2).mean()))
                         video = imperfect
                     policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
+                    cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
                 frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
                 batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
                 action = post(policy.select_action(batch, generator=generator))

@@ -64,6 +64,7 @@ def lead_in(policy, pre, post, env, text: str, steps: int, plans: str, generator
             if plans == "oracle" and policy.plans_next_step():  # hand the loop the expert's future instead of a sample
                 video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
                 policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
+                cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
             frame = torch.from_numpy(np.asarray(obs["pixels"], dtype=np.uint8)).permute(2, 0, 1).float() / 255
             batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
             action = np.asarray(post(policy.select_action(batch, generator=generator)).detach().cpu().numpy(),

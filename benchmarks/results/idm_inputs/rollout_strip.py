@@ -24,6 +24,7 @@ for step in range(80):
     if plans == "oracle" and policy.plans_next_step():
         video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
         policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
+        cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
     frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
     batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
     a = np.asarray(post(policy.select_action(batch, generator=g)).cpu().numpy(), dtype=np.float32).reshape(-1)

@@ -48,6 +48,7 @@ def main(checkpoint: Path, lookahead: int, episodes: list) -> None:
             if policy.plans_next_step():
                 video = oracle_plans.oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
                 policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
+                cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
             frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
             batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
             action = np.asarray(post(policy.select_action(batch, generator=generator)).numpy(), np.float32).reshape(-1)
