@@ -16,8 +16,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lerobot_robodreamer.grounding import map_agreement
-from lerobot_robodreamer.plan_verifier import PlanVerifier
 from lerobot_robodreamer.inverse_dynamics import InverseDynamicsModel, StateInverseDynamics
+from lerobot_robodreamer.plan_verifier import PlanVerifier
 from lerobot_robodreamer.world_model import VideoWorldModel
 
 

@@ -4,7 +4,7 @@
 #   bash benchmarks/results/plan_verifier/run.sh train   # copies of both checkpoints in OUT + the verifier (~9 min, one core)
 #   bash benchmarks/results/plan_verifier/run.sh align   # issue 18: first plans of both copies, three sets (two cores)
 #   SEED=1000 bash benchmarks/results/plan_verifier/run.sh paired   # the closed loop, paired against the shipped checkpoint
-# OUT (default outputs/plan_verifier) holds the copies; DATA (default outputs/idm3/data, demos_cpu.sh's 2,000
+# OUT (default outputs/plan_verifier) holds the copies (OUT=checkpoints reads the shipped ones with align); DATA (default outputs/idm3/data, demos_cpu.sh's 2,000
 # demonstrations) the demonstrations; SAMPLES (default 8) the plans per re-plan; STEPS (default 2000) its steps.
 # The reports go to benchmarks/results/plan_verifier/: alignment_<name>_seed<seed>_<set>.json and
 # paired_seed<seed>_layouts_<set>.json (each instruction's own layouts).
