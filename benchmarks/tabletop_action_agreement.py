@@ -60,10 +60,9 @@ def score_episode(policy, pre, post, env, text: str, seed: int, every: int, samp
     import torch
 
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
-    from tabletop_oracle_plans import oracle_video
+    from tabletop_oracle_plans import oracle_planning, oracle_video
 
     cfg = policy.config
-    world_model = policy.planner.world_model
     obs, _ = env.reset(seed=seed)
     lookahead = ExpertLookahead(env)
     lookahead.reset()
@@ -83,14 +82,9 @@ def score_episode(policy, pre, post, env, text: str, seed: int, every: int, samp
             def chunk(generator=None):
                 return post(policy.predict_action_chunk(batch, generator=generator)).reshape(horizon, -1).numpy()
 
-            video = oracle_video(lookahead.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
-            world_model.sample = lambda *a, _v=video, **k: _v
-            samples_per_plan, cfg.plan_samples = cfg.plan_samples, 1  # one oracle plan: nothing to choose among
-            try:
+            with oracle_planning(policy) as hand_plan:
+                hand_plan(oracle_video(lookahead.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size))
                 oracle = chunk()
-            finally:
-                del world_model.sample
-                cfg.plan_samples = samples_per_plan
             plans = [chunk(torch.Generator().manual_seed(seed * 1000 + step * 10 + k)) for k in range(samples)]
             expert_actions = np.stack(expert_actions)
             rows.append({"instruction": text, "seed": seed, "step": step,

@@ -22,6 +22,7 @@ repeated). A video model that learned the dynamics beats the no-change plan on t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import functools
 import importlib.util
@@ -51,6 +52,25 @@ def oracle_video(frames: np.ndarray, size: int) -> torch.Tensor:
 
     video = torch.from_numpy(frames).permute(0, 3, 1, 2).float() / 255  # (T, 3, H, W)
     return prepare_frames(video, size).transpose(0, 1)[None]
+
+
+@contextlib.contextmanager
+def oracle_planning(policy):
+    """Within it, `hand(video)` makes the policy's re-plans follow `video` ((1, 3, T, S, S), an oracle plan) instead of
+    a world-model sample, one plan per re-plan, so the plan verifier has nothing to choose among. On exit the world
+    model's own sampler and the config's `plan_samples` come back, so a later episode plans as the checkpoint says."""
+    world_model, cfg = policy.planner.world_model, policy.config
+    samples = cfg.plan_samples
+
+    def hand(video: torch.Tensor) -> None:
+        world_model.sample = lambda *a, _v=video, **k: _v
+        cfg.plan_samples = 1
+
+    try:
+        yield hand
+    finally:
+        vars(world_model).pop("sample", None)
+        cfg.plan_samples = samples
 
 
 def parse_degrade(spec: str) -> tuple[str, float]:
@@ -114,7 +134,7 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
 
     cfg = policy.config
     env = RoboDreamerTabletopEnv(task=text, image_size=image_size, reward_type="progress", layout_seed=layout_seed)
-    try:
+    with contextlib.closing(env), oracle_planning(policy) as hand_plan:
         obs, _ = env.reset(seed=seed)
         oracle = ExpertLookahead(env)
         oracle.reset()
@@ -133,8 +153,7 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
                                                  getattr(policy.planner.world_model, "autoencoder", None))
                         plan_mse.append(float((imperfect - video).pow(2).mean()))
                         video = imperfect
-                    policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
-                    cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
+                    hand_plan(video)
                 frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
                 batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
                 action = post(policy.select_action(batch, generator=generator))
@@ -152,10 +171,6 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
         if degrade:
             out["plan_mse"] = float(np.mean(plan_mse))  # degraded vs exact oracle plan, [-1, 1] pixels
         return out
-    finally:
-        env.close()
-        if "sample" in vars(policy.planner.world_model):
-            del policy.planner.world_model.sample  # back to the real method
 
 
 def parse_instructions(text: str) -> list[str]:

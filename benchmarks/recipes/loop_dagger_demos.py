@@ -59,8 +59,9 @@ def to_uint8_image(frame) -> np.ndarray:
 
 
 def loop_episode(policy, pre, post, env, text: str, seed: int, oracle_plans: bool, expert_fraction: float,
-                 oracle_video) -> tuple[list[dict], int]:
-    """One closed-loop episode from the env's just-reset state -> (its rows, the step it succeeded at, 0 if never)."""
+                 oracle_tools) -> tuple[list[dict], int]:
+    """One closed-loop episode from the env's just-reset state -> (its rows, the step it succeeded at, 0 if never).
+    `oracle_tools` is `benchmarks/tabletop_oracle_plans.py` as a module (its `oracle_video` and `oracle_planning`)."""
     import torch
     from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
@@ -76,13 +77,11 @@ def loop_episode(policy, pre, post, env, text: str, seed: int, oracle_plans: boo
     rng = np.random.default_rng([seed, 34])
     obs = env.unwrapped._obs()
     rows, since, expert_chunk, succeeded_at, aligned = [], 0, False, 0, False
-    try:
+    with oracle_tools.oracle_planning(policy) as hand_plan:
         for step in range(env.unwrapped._max_episode_steps):
             replans = policy.plans_next_step()
             if oracle_plans and replans:  # hand the loop the expert's future instead of a sample
-                video = oracle_video(expert.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
-                policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
-                cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
+                hand_plan(oracle_tools.oracle_video(expert.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size))
             frame = torch.from_numpy(np.asarray(obs["pixels"], dtype=np.uint8)).permute(2, 0, 1).float() / 255
             batch = pre({cfg.camera_key: frame, OBS_STATE: torch.from_numpy(obs["agent_pos"]), "task": text})
             action = np.asarray(post(policy.select_action(batch, generator=generator)).detach().cpu().numpy(),
@@ -107,9 +106,6 @@ def loop_episode(policy, pre, post, env, text: str, seed: int, oracle_plans: boo
             if succeeded_at and step + 1 >= succeeded_at + AFTER_SUCCESS:
                 break
         return rows, succeeded_at
-    finally:
-        if "sample" in vars(policy.planner.world_model):
-            del policy.planner.world_model.sample  # back to the real sampler
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -142,7 +138,7 @@ def main(argv: list[str] | None = None) -> Path:
     from policy_recovery_demos import finish_dataset, oracle_plans_module
     from tabletop_plan_alignment import load_policy
 
-    oracle_video = oracle_plans_module().oracle_video
+    oracle_tools = oracle_plans_module()
     policy, pre = load_policy(args.checkpoint)
     if not policy.config.track_plan:
         raise SystemExit(f"{args.checkpoint} does not follow one plan (track_plan=false): its loop reads no plan frame "
@@ -164,7 +160,7 @@ def main(argv: list[str] | None = None) -> Path:
             oracle_plans = bool(np.random.default_rng([args.seed, index, 3]).random() < args.oracle_fraction)
             env.reset(seed=seed, options={"instruction": text})
             rows, succeeded_at = loop_episode(policy, pre, post, env, text, seed, oracle_plans, args.expert_fraction,
-                                              oracle_video)
+                                              oracle_tools)
             writer.add_episode(rows, text)
             records.append({"episode": index, "instruction": text, "oracle_plans": oracle_plans, "frames": len(rows),
                             "succeeded_at": succeeded_at})

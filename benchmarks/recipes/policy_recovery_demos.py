@@ -47,9 +47,10 @@ def oracle_plans_module():
     return module
 
 
-def lead_in(policy, pre, post, env, text: str, steps: int, plans: str, generator, oracle_video) -> tuple[dict, int]:
+def lead_in(policy, pre, post, env, text: str, steps: int, plans: str, generator, oracle_tools) -> tuple[dict, int]:
     """Run the checkpoint's closed loop for up to `steps` steps from the env's just-reset state -> (the last
-    observation, the step at which the loop succeeded on its own, 0 if it did not)."""
+    observation, the step at which the loop succeeded on its own, 0 if it did not). `oracle_tools` is
+    `benchmarks/tabletop_oracle_plans.py` as a module (`oracle_plans_module`)."""
     import torch
 
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
@@ -59,12 +60,10 @@ def lead_in(policy, pre, post, env, text: str, steps: int, plans: str, generator
     oracle = ExpertLookahead(env)
     oracle.reset()
     policy.reset()
-    try:
+    with oracle_tools.oracle_planning(policy) as hand_plan:
         for step in range(1, steps + 1):
             if plans == "oracle" and policy.plans_next_step():  # hand the loop the expert's future instead of a sample
-                video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
-                policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
-                cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
+                hand_plan(oracle_tools.oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size))
             frame = torch.from_numpy(np.asarray(obs["pixels"], dtype=np.uint8)).permute(2, 0, 1).float() / 255
             batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
             action = np.asarray(post(policy.select_action(batch, generator=generator)).detach().cpu().numpy(),
@@ -74,9 +73,6 @@ def lead_in(policy, pre, post, env, text: str, steps: int, plans: str, generator
             if info["is_success"]:
                 return obs, step
         return obs, 0
-    finally:
-        if "sample" in vars(policy.planner.world_model):
-            del policy.planner.world_model.sample  # back to the real sampler
 
 
 def finish_dataset(work: Path, output: Path, repo_id: str, fps: int, tasks: list[str], features: dict,
@@ -132,7 +128,7 @@ def main(argv: list[str] | None = None) -> Path:
     sys.path.insert(0, str(REPO / "benchmarks"))
     from tabletop_plan_alignment import load_policy
 
-    oracle_video = oracle_plans_module().oracle_video
+    oracle_tools = oracle_plans_module()
     policy, pre = load_policy(args.checkpoint)
     post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))[1]
     size = policy.config.image_features[policy.config.camera_key].shape[-1]
@@ -154,7 +150,7 @@ def main(argv: list[str] | None = None) -> Path:
                 for _ in range(2):  # a loop that succeeds leads in again, stopped before its success (it replays)
                     env.reset(seed=seed, options={"instruction": text})
                     obs, succeeded_at = lead_in(policy, pre, post, env, text, steps, args.plans,
-                                                torch.Generator().manual_seed(seed), oracle_video)
+                                                torch.Generator().manual_seed(seed), oracle_tools)
                     if not succeeded_at:
                         break
                     loop_succeeded, steps = succeeded_at, int(rng.integers(0, succeeded_at))

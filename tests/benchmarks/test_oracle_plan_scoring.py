@@ -162,3 +162,22 @@ def test_layout_seed_reaches_every_episode_env_and_the_report(oracle_plans, tmp_
     oracle_plans.main()
     assert json.loads(out.read_text())["layout_seed"] == "instruction"
     assert modes and set(modes) == {"instruction"}
+
+
+def test_oracle_planning_follows_the_handed_plan_and_restores_the_sampler_and_plan_samples(oracle_plans):
+    import torch
+
+    from lerobot_policy_robodreamer import RoboDreamerPolicy
+
+    policy = RoboDreamerPolicy.from_pretrained(SHIPPED).eval()
+    cfg, world_model = policy.config, policy.planner.world_model
+    assert cfg.plan_samples > 1  # the shipped checkpoint chooses among several plans
+    video = torch.zeros(1, 3, cfg.plan_frames, cfg.image_size, cfg.image_size)
+    with pytest.raises(RuntimeError, match="mid-episode"), oracle_plans.oracle_planning(policy) as hand_plan:
+        hand_plan(video)
+        assert world_model.sample(None) is video and cfg.plan_samples == 1
+        raise RuntimeError("mid-episode")
+    # an episode that stops with an error still leaves the next one planning as the checkpoint says
+    assert "sample" not in vars(world_model) and cfg.plan_samples > 1
+    with oracle_plans.oracle_planning(policy):  # nothing handed: the checkpoint's own planning throughout
+        assert "sample" not in vars(world_model) and cfg.plan_samples > 1

@@ -7,7 +7,7 @@ expert's look-ahead instead of the world model's plan. It showed the shipped IDM
 import sys, numpy as np, torch
 sys.path.insert(0, "benchmarks")
 from tabletop_plan_alignment import load_policy
-from tabletop_oracle_plans import oracle_video
+from tabletop_oracle_plans import oracle_planning, oracle_video
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
 from lerobot_robodreamer.envs.oracle import ExpertLookahead
@@ -20,11 +20,10 @@ env = RoboDreamerTabletopEnv(task=text, image_size=64, reward_type="progress")
 obs, _ = env.reset(seed=seed)
 oracle = ExpertLookahead(env); oracle.reset(); policy.reset()
 frames = [obs["pixels"]]; g = torch.Generator().manual_seed(seed)
+hand_plan = oracle_planning(policy).__enter__()  # one run per process: nothing to restore after it
 for step in range(80):
     if plans == "oracle" and policy.plans_next_step():
-        video = oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
-        policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
-        cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
+        hand_plan(oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size))
     frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
     batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
     a = np.asarray(post(policy.select_action(batch, generator=g)).cpu().numpy(), dtype=np.float32).reshape(-1)

@@ -44,33 +44,31 @@ def main(checkpoint: Path, lookahead: int, episodes: list) -> None:
         oracle.reset()
         policy.reset()
         generator, ins, log = torch.Generator().manual_seed(seed), tasks.parse_task(text), []
-        for step in range(1, env._max_episode_steps + 1):
-            if policy.plans_next_step():
-                video = oracle_plans.oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size)
-                policy.planner.world_model.sample = lambda *a, _v=video, **k: _v
-                cfg.plan_samples = 1  # one oracle plan: nothing for the plan verifier to choose among
-            frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
-            batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
-            action = np.asarray(post(policy.select_action(batch, generator=generator)).numpy(), np.float32).reshape(-1)
-            oracle.track()
-            obs, reward, terminated, truncated, info = env.step(action)
-            s = env.scene_state()
-            d = tasks._xy(s.positions[ins.obj]) - tasks._xy(s.positions[ins.ref])
-            dist = float(np.linalg.norm(d))
-            angle = None if ins.relation not in tasks.DIRECTIONS else round(math.degrees(math.acos(
-                float(np.clip(np.dot(d, tasks.DIRECTIONS[ins.relation]) / max(dist, 1e-9), -1, 1)))))
-            shift = np.linalg.norm(tasks._xy(s.positions[ins.ref]) - tasks._xy(s.initial_positions[ins.ref]))
-            log.append({"step": step, "progress": round(float(reward), 3), "dist": round(dist, 3), "angle": angle,
-                        "z": round(float(s.positions[ins.obj][2]), 3), "reference_shift": round(float(shift), 3),
-                        "tcp": [round(float(v), 3) for v in env.tcp], "action": [round(float(v), 2) for v in action]})
-            if info["is_success"] or terminated or truncated:
-                break
-        print(text, seed, "success" if info["is_success"] else "FAIL",
-              "max lift", round(float(s.max_bottom.get(ins.obj, 0.0)), 3))
-        for row in log[::4] + [log[-1]]:
-            print("  ", row)
-        env.close()
-        del policy.planner.world_model.sample
+        with oracle_plans.oracle_planning(policy) as hand_plan:
+            for step in range(1, env._max_episode_steps + 1):
+                if policy.plans_next_step():
+                    hand_plan(oracle_plans.oracle_video(oracle.plan(cfg.plan_frames, cfg.frame_stride), cfg.image_size))
+                frame = torch.from_numpy(obs["pixels"]).permute(2, 0, 1).float() / 255
+                batch = pre({cfg.camera_key: frame, "observation.state": torch.from_numpy(obs["agent_pos"]), "task": text})
+                action = np.asarray(post(policy.select_action(batch, generator=generator)).numpy(), np.float32).reshape(-1)
+                oracle.track()
+                obs, reward, terminated, truncated, info = env.step(action)
+                s = env.scene_state()
+                d = tasks._xy(s.positions[ins.obj]) - tasks._xy(s.positions[ins.ref])
+                dist = float(np.linalg.norm(d))
+                angle = None if ins.relation not in tasks.DIRECTIONS else round(math.degrees(math.acos(
+                    float(np.clip(np.dot(d, tasks.DIRECTIONS[ins.relation]) / max(dist, 1e-9), -1, 1)))))
+                shift = np.linalg.norm(tasks._xy(s.positions[ins.ref]) - tasks._xy(s.initial_positions[ins.ref]))
+                log.append({"step": step, "progress": round(float(reward), 3), "dist": round(dist, 3), "angle": angle,
+                            "z": round(float(s.positions[ins.obj][2]), 3), "reference_shift": round(float(shift), 3),
+                            "tcp": [round(float(v), 3) for v in env.tcp], "action": [round(float(v), 2) for v in action]})
+                if info["is_success"] or terminated or truncated:
+                    break
+            print(text, seed, "success" if info["is_success"] else "FAIL",
+                  "max lift", round(float(s.max_bottom.get(ins.obj, 0.0)), 3))
+            for row in log[::4] + [log[-1]]:
+                print("  ", row)
+            env.close()
 
 
 if __name__ == "__main__":
