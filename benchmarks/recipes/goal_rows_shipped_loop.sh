@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# The paper's goal rows (t, t + goal image, t + goal sketch) on the shipped loop (issue 19, session 38).
+# checkpoints/robodreamer_goal_tabletop_cpu is session 24's: its world model's fourth stage was trained with the goal
+# image and the goal sketch as components, on the same data and wall clock as the language-only stage, and its loop is
+# session 24's. This copies it and gives it the shipped composed checkpoint's decoder and loop, so the three rows
+# differ only in what the world model is conditioned on:
+#   - the inverse dynamics (benchmarks/recipes/swap_inverse_dynamics.py);
+#   - the plan verifier's tensors and 8 plans per re-plan (plan_select=verifier);
+#   - the sampler (5 DDIM steps, guidance 2, the verb phrase weighed 2:1) and the gripper prior per verb.
+# The goal checkpoint's world model keeps its own stages: it has not had the shipped one's later loop-states stage.
+# Then lerobot-eval, every instruction of both sets, 3 episodes each, at seeds from SEED.
+# Usage: bash benchmarks/recipes/goal_rows_shipped_loop.sh [OUT=outputs/goal_rows]
+# Environment: SEED (default 1000), RESULTS (default benchmarks/results/goal_rows), SETS, EVAL_DIR (full_eval_cpu.sh's),
+#   ROWS (default "language goal_image goal_sketch"), BUILD=0 reuses OUT's copy.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+OUT=${1:-outputs/goal_rows}
+SEED=${SEED:-1000}
+export RESULTS=${RESULTS:-benchmarks/results/goal_rows} SEED
+BIN=${BIN:-.venv/bin}
+CK=$OUT/robodreamer_goal_shipped_loop
+SHIPPED=checkpoints/robodreamer_tabletop_cpu
+if [ "${BUILD:-1}" = 1 ]; then
+  mkdir -p "$OUT" && rm -rf "$CK" && cp -r checkpoints/robodreamer_goal_tabletop_cpu "$CK"
+  $BIN/python benchmarks/recipes/swap_inverse_dynamics.py --into "$CK" --from "$SHIPPED"
+  $BIN/python - "$CK" "$SHIPPED" <<'PY'
+import json, sys
+from pathlib import Path
+
+from safetensors.torch import load_file, save_file
+
+into, shipped = Path(sys.argv[1]), Path(sys.argv[2])
+prefix = "planner.verifier."
+tensors = {k: v for k, v in load_file(into / "model.safetensors").items() if not k.startswith(prefix)}
+tensors |= {k: v for k, v in load_file(shipped / "model.safetensors").items() if k.startswith(prefix)}
+save_file(tensors, str(into / "model.tmp"), metadata={"format": "pt"})
+(into / "model.tmp").replace(into / "model.safetensors")
+loop = ("plan_select", "plan_samples", "verifier_width", "verifier_dim", "num_inference_steps", "guidance_scale",
+        "component_weights", "held_gripper", "apply_held_gripper")
+source = json.loads((shipped / "config.json").read_text())
+config = json.loads((into / "config.json").read_text()) | {k: source[k] for k in loop}
+(into / "config.json").write_text(json.dumps(config, indent=4) + "\n")
+with (into / "training_log.txt").open("a") as f:
+    f.write(f"# session 38: {shipped}'s inverse dynamics, plan verifier and loop fields ({', '.join(loop)}) swapped in "
+            "(benchmarks/recipes/goal_rows_shipped_loop.sh)\n")
+print(f"{into}: the verifier's {sum(k.startswith(prefix) for k in tensors)} tensors and {len(loop)} loop fields of {shipped}")
+PY
+fi
+RENAME='--rename_map={"observation.images.image": "observation.image"}'
+TAG=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
+for row in ${ROWS:-language goal_image goal_sketch}; do
+  case $row in
+    language) bash benchmarks/recipes/full_eval_cpu.sh "$CK" "goal_rows_language$TAG" 3 '--policy.plan_with=[language]' ;;
+    goal_image|goal_sketch) bash benchmarks/recipes/full_eval_cpu.sh "$CK" "goal_rows_$row$TAG" 3 --env.goal_image=true \
+      "$RENAME" "--policy.plan_with=[language,$row]" ;;
+    *) echo "ROWS: unknown row '$row'; expected language, goal_image or goal_sketch" >&2; exit 2 ;;
+  esac
+done
