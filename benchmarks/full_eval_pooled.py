@@ -1,14 +1,15 @@
 """The shipped checkpoints' lerobot-eval success pooled over the README's four episode sets (issue 19): seeds from 1000,
 2000 and 3000, and seeds from 1000 with each instruction's own layouts (`--env.layout_seed=instruction`).
 
-    python benchmarks/full_eval_pooled.py robodreamer_tabletop_cpu monolithic_tabletop_cpu [--results DIR ...]
+    python benchmarks/full_eval_pooled.py robodreamer_tabletop_cpu monolithic_tabletop_cpu [--results DIR ...] [--sets ...]
 
 Each set's report is the one `benchmarks/recipes/full_eval_cpu.sh` wrote (its "command" says how):
 DIR/full_eval_NAME.json, DIR/seed2000/full_eval_NAME_seed2000.json, DIR/seed3000/full_eval_NAME_seed3000.json and
 DIR/layout_seed/full_eval_NAME_layouts.json. Several DIRs (one per training seed, e.g. benchmarks/results and
 benchmarks/results/wm_loop_states/seed1) are pooled together. Prints each checkpoint's per-set counts and the pooled
 rate with its 95 % Wilson interval, then composed / monolithic on test_unseen when both are named; `--by-type` adds the
-pooled success per instruction type (move, push, pick from bowl, into bowl, stacking: "on"). The episodes of one
+pooled success per instruction type (move, push, pick from bowl, into bowl, stacking: "on"). `--sets` pools fewer
+sets (e.g. `--sets 1000 2000` for a row evaluated on two). The episodes of one
 set are not independent (instructions of one template share a layout at each seed), so the interval is too narrow.
 """
 
@@ -25,6 +26,7 @@ from lerobot_robodreamer.envs.split import split_instructions
 RESULTS = Path(__file__).resolve().parent / "results"
 SETS = {"1000": "full_eval_{}.json", "2000": "seed2000/full_eval_{}_seed2000.json",
         "3000": "seed3000/full_eval_{}_seed3000.json", "1000 own layouts": "layout_seed/full_eval_{}_layouts.json"}
+SET_NAMES = {"1000": "1000", "2000": "2000", "3000": "3000", "layouts": "1000 own layouts"}  # --sets -> SETS' label
 SPLITS = ("test_unseen", "test_seen")
 
 
@@ -35,12 +37,13 @@ def instruction_type(instruction) -> str:
     return "into bowl" if instruction.relation == "into bowl" else instruction.verb
 
 
-def load_reports(name: str, folders: list[Path]) -> dict[str, dict]:
-    """{label: report} for the four sets of every folder; a set's label gets its folder's name when there are
-    several folders."""
+def load_reports(name: str, folders: list[Path], sets: list[str] | None = None) -> dict[str, dict]:
+    """{label: report} for the sets (SETS' labels; default all four) of every folder; a set's label gets its folder's
+    name when there are several folders."""
     reports = {}
     for folder in folders:
-        for label, pattern in SETS.items():
+        for label in sets or SETS:
+            pattern = SETS[label]
             path = Path(folder) / pattern.format(name)
             if not path.is_file():
                 raise SystemExit(f"{path} is missing: expected full_eval_cpu.sh's report of {name} on seeds {label} "
@@ -49,9 +52,9 @@ def load_reports(name: str, folders: list[Path]) -> dict[str, dict]:
     return reports
 
 
-def pooled(name: str, folders: list[Path]) -> dict[str, dict]:
-    """{split: {"sets": {label: (k, n)}, **rate(k, n)}} over the four sets of every folder."""
-    reports = load_reports(name, folders)
+def pooled(name: str, folders: list[Path], sets: list[str] | None = None) -> dict[str, dict]:
+    """{split: {"sets": {label: (k, n)}, **rate(k, n)}} over the sets (default all four) of every folder."""
+    reports = load_reports(name, folders, sets)
     out = {}
     for split in SPLITS:
         try:
@@ -63,10 +66,11 @@ def pooled(name: str, folders: list[Path]) -> dict[str, dict]:
     return out
 
 
-def by_type(name: str, folders: list[Path]) -> dict[str, dict[str, tuple[int, int]]]:
-    """{split: {instruction type: (successes, episodes)}} over the four sets of every folder, from each report's
-    per-instruction successes ("succeeded", which omits instructions with none) and its episodes per instruction."""
-    reports = load_reports(name, folders)
+def by_type(name: str, folders: list[Path], sets: list[str] | None = None) -> dict[str, dict[str, tuple[int, int]]]:
+    """{split: {instruction type: (successes, episodes)}} over the sets (default all four) of every folder, from each
+    report's per-instruction successes ("succeeded", which omits instructions with none) and its episodes per
+    instruction."""
+    reports = load_reports(name, folders, sets)
     out = {}
     for split in SPLITS:
         counts: dict[str, list[int]] = {}
@@ -89,8 +93,11 @@ def main() -> None:
     ap.add_argument("--results", type=Path, nargs="+", default=[RESULTS],
                     help="the folder(s) holding the reports (default benchmarks/results); several are pooled")
     ap.add_argument("--by-type", action="store_true", help="also the pooled success per instruction type")
+    ap.add_argument("--sets", nargs="+", choices=list(SET_NAMES), default=list(SET_NAMES),
+                    help="the episode sets to pool (default all four; layouts: seeds from 1000, each instruction's own)")
     args = ap.parse_args()
-    table = {name: pooled(name, args.results) for name in args.names}
+    sets = [SET_NAMES[s] for s in args.sets]
+    table = {name: pooled(name, args.results, sets) for name in args.names}
     for name, splits in table.items():
         for split, p in splits.items():
             sets = ", ".join(f"{label}: {k}/{n}" for label, (k, n) in p["sets"].items())
@@ -98,7 +105,7 @@ def main() -> None:
             print(f"{name} {split}: {p['successes']}/{p['n']} ({100 * p['rate']:.1f} %, [{100 * low:.1f}, {100 * high:.1f}]) "
                   f"over seeds {sets}")
         if args.by_type:
-            for split, kinds in by_type(name, args.results).items():
+            for split, kinds in by_type(name, args.results, sets).items():
                 print(f"  {split} by type: " + ", ".join(f"{kind} {k}/{n}" for kind, (k, n) in kinds.items()))
     if {"robodreamer_tabletop_cpu", "monolithic_tabletop_cpu"} <= table.keys():
         composed, mono = (table[n]["test_unseen"]["rate"] for n in ("robodreamer_tabletop_cpu", "monolithic_tabletop_cpu"))

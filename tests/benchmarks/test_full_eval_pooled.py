@@ -68,3 +68,14 @@ def test_a_report_without_per_instruction_successes_is_named(pooled, tmp_path):
     write_sets(tmp_path, "robodreamer_tabletop_cpu", [1, 2, 3, 4], [1, 2, 3, 4])
     with pytest.raises(SystemExit, match="no per-instruction successes"):
         pooled.by_type("robodreamer_tabletop_cpu", [tmp_path])
+
+
+def test_sets_pools_only_the_sets_named_and_needs_no_others(pooled, tmp_path):
+    write_sets(tmp_path, "goal_rows_language", [50, 40, 1, 1], [60, 50, 1, 1])
+    for path in [*tmp_path.glob("seed3000/*.json"), *tmp_path.glob("layout_seed/*.json")]:
+        path.unlink()  # a row evaluated on two sets only
+    two = pooled.pooled("goal_rows_language", [tmp_path], ["1000", "2000"])
+    assert (two["test_unseen"]["successes"], two["test_unseen"]["n"]) == (90, 186)
+    assert list(two["test_seen"]["sets"]) == ["1000", "2000"]
+    with pytest.raises(SystemExit, match="seed3000"):
+        pooled.pooled("goal_rows_language", [tmp_path])  # all four by default
