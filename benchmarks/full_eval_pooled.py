@@ -100,10 +100,10 @@ def main() -> None:
     table = {name: pooled(name, args.results, sets) for name in args.names}
     for name, splits in table.items():
         for split, p in splits.items():
-            sets = ", ".join(f"{label}: {k}/{n}" for label, (k, n) in p["sets"].items())
+            counts = ", ".join(f"{label}: {k}/{n}" for label, (k, n) in p["sets"].items())
             low, high = p["ci95"]
             print(f"{name} {split}: {p['successes']}/{p['n']} ({100 * p['rate']:.1f} %, [{100 * low:.1f}, {100 * high:.1f}]) "
-                  f"over seeds {sets}")
+                  f"over seeds {counts}")
         if args.by_type:
             for split, kinds in by_type(name, args.results, sets).items():
                 print(f"  {split} by type: " + ", ".join(f"{kind} {k}/{n}" for kind, (k, n) in kinds.items()))

@@ -79,3 +79,19 @@ def test_sets_pools_only_the_sets_named_and_needs_no_others(pooled, tmp_path):
     assert list(two["test_seen"]["sets"]) == ["1000", "2000"]
     with pytest.raises(SystemExit, match="seed3000"):
         pooled.pooled("goal_rows_language", [tmp_path])  # all four by default
+
+
+def test_the_command_prints_the_pooled_rate_and_types_of_the_sets_named(pooled, tmp_path, monkeypatch, capsys):
+    import sys
+
+    write_sets(tmp_path, "image_bc_tabletop_cpu", [5, 7, 0, 0], [9, 11, 0, 0])
+    for path in tmp_path.rglob("*.json"):
+        report = json.loads(path.read_text()) | {"episodes_per_instruction": 3}
+        report["test_unseen"]["succeeded"] = report["test_seen"]["succeeded"] = {}
+        path.write_text(json.dumps(report))
+    monkeypatch.setattr(sys, "argv", ["full_eval_pooled.py", "image_bc_tabletop_cpu", "--by-type", "--sets", "1000",
+                                      "2000", "--results", str(tmp_path)])
+    pooled.main()
+    out = capsys.readouterr().out
+    assert "test_unseen: 12/186" in out and "test_seen: 20/192" in out and "over seeds 1000: 5/93, 2000: 7/93" in out
+    assert "test_seen by type:" in out
