@@ -10,13 +10,15 @@
 # The goal checkpoint's world model keeps its own stages: it has not had the shipped one's later loop-states stage.
 # Then lerobot-eval, every instruction of both sets, 3 episodes each, at seeds from SEED.
 # Usage: bash benchmarks/recipes/goal_rows_shipped_loop.sh [OUT=outputs/goal_rows]
-# Environment: SEED (default 1000), RESULTS (default benchmarks/results/goal_rows), SETS, EVAL_DIR (full_eval_cpu.sh's),
+# Environment: SEED (default 1000), RESULTS (default benchmarks/results/goal_rows[/seedSEED]), SETS, EVAL_DIR (full_eval_cpu.sh's),
 #   ROWS (default "language goal_image goal_sketch"), BUILD=0 reuses OUT's copy.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT=${1:-outputs/goal_rows}
 SEED=${SEED:-1000}
-export RESULTS=${RESULTS:-benchmarks/results/goal_rows} SEED
+TAG=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
+SUB=$([ "$SEED" = 1000 ] && echo "" || echo "/seed$SEED")  # full_eval_pooled.py's layout: --sets 1000 2000 pools them
+export RESULTS=${RESULTS:-benchmarks/results/goal_rows$SUB} SEED
 BIN=${BIN:-.venv/bin}
 CK=$OUT/robodreamer_goal_shipped_loop
 SHIPPED=checkpoints/robodreamer_tabletop_cpu
@@ -47,7 +49,6 @@ print(f"{into}: the verifier's {sum(k.startswith(prefix) for k in tensors)} tens
 PY
 fi
 RENAME='--rename_map={"observation.images.image": "observation.image"}'
-TAG=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
 for row in ${ROWS:-language goal_image goal_sketch}; do
   case $row in
     language) bash benchmarks/recipes/full_eval_cpu.sh "$CK" "goal_rows_language$TAG" 3 '--policy.plan_with=[language]' ;;
