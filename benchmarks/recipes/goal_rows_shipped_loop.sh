@@ -25,27 +25,24 @@ SHIPPED=checkpoints/robodreamer_tabletop_cpu
 if [ "${BUILD:-1}" = 1 ]; then
   mkdir -p "$OUT" && rm -rf "$CK" && cp -r checkpoints/robodreamer_goal_tabletop_cpu "$CK"
   $BIN/python benchmarks/recipes/swap_inverse_dynamics.py --into "$CK" --from "$SHIPPED"
-  $BIN/python - "$CK" "$SHIPPED" <<'PY'
+  $BIN/python - "$CK" "$SHIPPED" <<'PY'  # the shipped verifier and sampler, with the tools that wrote them there
 import json, sys
 from pathlib import Path
 
-from safetensors.torch import load_file, save_file
+sys.path.insert(0, "benchmarks/recipes")
+from checkpoint_files import write_config_fields
+
+from lerobot_policy_robodreamer import RoboDreamerPolicy
+from lerobot_robodreamer.plan_verifier_training import write_into_checkpoint
 
 into, shipped = Path(sys.argv[1]), Path(sys.argv[2])
-prefix = "planner.verifier."
-tensors = {k: v for k, v in load_file(into / "model.safetensors").items() if not k.startswith(prefix)}
-tensors |= {k: v for k, v in load_file(shipped / "model.safetensors").items() if k.startswith(prefix)}
-save_file(tensors, str(into / "model.tmp"), metadata={"format": "pt"})
-(into / "model.tmp").replace(into / "model.safetensors")
-loop = ("plan_select", "plan_samples", "verifier_width", "verifier_dim", "num_inference_steps", "guidance_scale",
-        "component_weights", "held_gripper", "apply_held_gripper")
-source = json.loads((shipped / "config.json").read_text())
-config = json.loads((into / "config.json").read_text()) | {k: source[k] for k in loop}
-(into / "config.json").write_text(json.dumps(config, indent=4) + "\n")
-with (into / "training_log.txt").open("a") as f:
-    f.write(f"# session 38: {shipped}'s inverse dynamics, plan verifier and loop fields ({', '.join(loop)}) swapped in "
-            "(benchmarks/recipes/goal_rows_shipped_loop.sh)\n")
-print(f"{into}: the verifier's {sum(k.startswith(prefix) for k in tensors)} tensors and {len(loop)} loop fields of {shipped}")
+source = RoboDreamerPolicy.from_pretrained(shipped)
+loop = ("num_inference_steps", "guidance_scale", "component_weights", "held_gripper", "apply_held_gripper")
+write_into_checkpoint(into, source.planner.verifier, source.config.plan_samples,
+                      f"# session 38: {shipped}'s inverse dynamics, plan verifier and loop fields ({', '.join(loop)}) "
+                      "swapped in (benchmarks/recipes/goal_rows_shipped_loop.sh)")
+write_config_fields(into, {k: v for k, v in json.loads((shipped / "config.json").read_text()).items() if k in loop})
+print(f"{into}: the plan verifier ({source.config.plan_samples} plans) and {len(loop)} loop fields of {shipped}")
 PY
 fi
 RENAME='--rename_map={"observation.images.image": "observation.image"}'

@@ -38,7 +38,8 @@ def test_the_goal_checkpoint_gets_the_shipped_decoder_verifier_and_loop_and_keep
     assert config["goal_modalities"] == ["goal_image", "goal_sketch"]  # the goal world model's own conditions stay
     policy = RoboDreamerPolicy.from_pretrained(built)
     assert policy.planner.verifier is not None
-    assert (GOAL / "config.json").read_text() != (built / "config.json").read_text()  # the committed one untouched
+    committed = json.loads((GOAL / "config.json").read_text())  # the copy changed, the committed checkpoint did not
+    assert committed.get("plan_select", "medoid") != "verifier" and committed["plan_samples"] == 1
 
 
 def test_an_unknown_row_is_refused_by_name(tmp_path):

@@ -11,10 +11,13 @@ OUT=${1:-outputs/image_bc_s1}
 CK=$OUT/train/checkpoints/last/pretrained_model
 R=benchmarks/results/plan_verifier/seed1
 n=image_bc_tabletop_cpu
+DATA=${DATA:-outputs/idm3/data}
 export EVAL_DIR=${EVAL_DIR:-outputs/full_eval_image_bc_seed1}
 if [ "${TRAIN:-1}" = 1 ]; then
-  DATA=${DATA:-outputs/idm3/data} bash benchmarks/recipes/image_bc_cpu.sh "$OUT" 20000 1 2000
-  .venv/bin/python benchmarks/recipes/gripper_prior.py "${DATA:-outputs/idm3/data}" "$CK"
+  DATA=$DATA bash benchmarks/recipes/image_bc_cpu.sh "$OUT" 20000 1 2000
+  .venv/bin/python benchmarks/recipes/gripper_prior.py "$DATA" "$CK"
+  { echo "# Image-BC, training seed 1: bash benchmarks/results/plan_verifier/image_bc_seed1.sh (image_bc_cpu.sh $OUT 20000 1 2000, lerobot-train, one core, $(lscpu | sed -n "s/^Model name: *//p"))"
+    tr '\r' '\n' < "$OUT/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > $R/image_bc_training_log.txt  # its loss and timing lines
 fi
 RESULTS=$R bash benchmarks/recipes/full_eval_cpu.sh "$CK" $n 3
 SEED=2000 RESULTS=$R/seed2000 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${n}_seed2000 3
