@@ -11,7 +11,9 @@
 # Then lerobot-eval, every instruction of both sets, 3 episodes each, at seeds from SEED.
 # Usage: bash benchmarks/recipes/goal_rows_shipped_loop.sh [OUT=outputs/goal_rows]
 # Environment: SEED (default 1000), RESULTS (default benchmarks/results/goal_rows[/seedSEED]), SETS, EVAL_DIR (full_eval_cpu.sh's),
-#   ROWS (default "language goal_image goal_sketch"), BUILD=0 reuses OUT's copy.
+#   ROWS (default "language goal_image goal_sketch"), BUILD=0 reuses OUT's copy, GOAL (default
+#   checkpoints/robodreamer_goal_tabletop_cpu): the goal checkpoint to copy, e.g. another training seed of its stage
+#   (benchmarks/results/goal_rows/train_seed.sh).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT=${1:-outputs/goal_rows}
@@ -20,10 +22,11 @@ TAG=$([ "$SEED" = 1000 ] && echo "" || echo "_seed$SEED")
 SUB=$([ "$SEED" = 1000 ] && echo "" || echo "/seed$SEED")  # full_eval_pooled.py's layout: --sets 1000 2000 pools them
 export RESULTS=${RESULTS:-benchmarks/results/goal_rows$SUB} SEED
 BIN=${BIN:-.venv/bin}
+GOAL=${GOAL:-checkpoints/robodreamer_goal_tabletop_cpu}
 CK=$OUT/robodreamer_goal_shipped_loop
 SHIPPED=checkpoints/robodreamer_tabletop_cpu
 if [ "${BUILD:-1}" = 1 ]; then
-  mkdir -p "$OUT" && rm -rf "$CK" && cp -r checkpoints/robodreamer_goal_tabletop_cpu "$CK"
+  mkdir -p "$OUT" && rm -rf "$CK" && cp -r "$GOAL" "$CK"
   $BIN/python benchmarks/recipes/swap_inverse_dynamics.py --into "$CK" --from "$SHIPPED"
   $BIN/python - "$CK" "$SHIPPED" <<'PY'  # the shipped verifier and sampler, with the tools that wrote them there
 import json, sys

@@ -25,8 +25,7 @@ if [ "${STAGE:-1}" = 1 ]; then
   F=$STAGE4_FLAGS
   # shellcheck disable=SC2086  # F is a list of flags
   FROM=outputs/wm_start DATA=outputs/detour_push/data taskset -c 0 bash benchmarks/recipes/world_model_cpu.sh \
-    outputs/wm_goal 530 compositional 0 530 $F --policy.grounding_shared=true "--policy.goal_modalities=[goal_image,goal_sketch]" \
-    --policy.goal_image_channels=true "--policy.plan_with=[language,goal_image,goal_sketch]"
+    outputs/wm_goal 530 compositional 0 530 $F --policy.grounding_shared=true $GOAL_STAGE_FLAGS
   ORACLE=0 REPLAN=32 LOG_FROM=outputs/wm_start/log_from.txt bash benchmarks/recipes/world_model_cpu_ship.sh outputs/wm_goal keep $NAME
 fi
 L=$SHIPPED_LOOP

@@ -14,8 +14,8 @@ SHIPPED = REPO / "checkpoints" / "robodreamer_tabletop_cpu"
 GOAL = REPO / "checkpoints" / "robodreamer_goal_tabletop_cpu"
 
 
-def run_recipe(out: Path, rows: str, build: str = "1") -> subprocess.CompletedProcess:
-    env = os.environ | {"ROWS": rows, "BUILD": build, "BIN": str(Path(sys.executable).parent), "HF_HUB_OFFLINE": "1"}
+def run_recipe(out: Path, rows: str, build: str = "1", **extra: str) -> subprocess.CompletedProcess:
+    env = os.environ | {"ROWS": rows, "BUILD": build, "BIN": str(Path(sys.executable).parent), "HF_HUB_OFFLINE": "1"} | extra
     return subprocess.run(["bash", str(RECIPE), str(out)], env=env, capture_output=True, text=True, timeout=600)
 
 
@@ -40,6 +40,23 @@ def test_the_goal_checkpoint_gets_the_shipped_decoder_verifier_and_loop_and_keep
     assert policy.planner.verifier is not None
     committed = json.loads((GOAL / "config.json").read_text())  # the copy changed, the committed checkpoint did not
     assert committed.get("plan_select", "medoid") != "verifier" and committed["plan_samples"] == 1
+
+
+def test_goal_names_another_training_seed_of_the_goal_checkpoint(tmp_path):
+    import shutil
+
+    from safetensors.torch import load_file, save_file
+
+    other = tmp_path / "goal_seed1"  # stands in for another seed: one world-model tensor changed
+    shutil.copytree(GOAL, other)
+    tensors = load_file(other / "model.safetensors")
+    key = next(k for k in tensors if k.startswith("planner.world_model.denoiser."))
+    tensors[key] = tensors[key] + 1.0
+    save_file(tensors, other / "model.safetensors", metadata={"format": "pt"})
+    done = run_recipe(tmp_path / "out", " ", GOAL=str(other))
+    assert done.returncode == 0, done.stderr
+    built = load_file(tmp_path / "out" / "robodreamer_goal_shipped_loop" / "model.safetensors")
+    assert built[key].equal(tensors[key]) and not built[key].equal(load_file(GOAL / "model.safetensors")[key])
 
 
 def test_an_unknown_row_is_refused_by_name(tmp_path):
