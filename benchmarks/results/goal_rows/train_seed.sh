@@ -89,10 +89,11 @@ PY
     tr '\r' '\n' < "$OUT/wm/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > "$CK/training_log.txt"
   mkdir -p "$R" && cp "$CK/training_log.txt" "$R/goal_stage_training_log.txt"
 fi
-GOAL=$CK SEED=1000 RESULTS=$R EVAL_DIR=outputs/full_eval_goal_seed${SEED}_a taskset -c 0 \
+E=outputs/full_eval_goal_train_seed$SEED  # the eval folders' parent, one per core (SEED below is the episode seed)
+GOAL=$CK SEED=1000 RESULTS=$R EVAL_DIR=${E}_a taskset -c 0 \
   bash benchmarks/recipes/goal_rows_shipped_loop.sh "$OUT/rows_1000" &
 first=$!
-GOAL=$CK SEED=2000 RESULTS=$R/seed2000 EVAL_DIR=outputs/full_eval_goal_seed${SEED}_b taskset -c 1 \
+GOAL=$CK SEED=2000 RESULTS=$R/seed2000 EVAL_DIR=${E}_b taskset -c 1 \
   bash benchmarks/recipes/goal_rows_shipped_loop.sh "$OUT/rows_2000" &
 second=$!
 wait $first && wait $second  # either set's failure fails the script
