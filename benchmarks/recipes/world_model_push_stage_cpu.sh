@@ -25,14 +25,7 @@ SHIP=${SHIP:-$([ "$SEED" = 0 ] && echo 1 || echo 0)}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 # shellcheck source=benchmarks/recipes/stage4_flags.sh
 source benchmarks/recipes/stage4_flags.sh
-DEMOS=$STAGE4_DEMOS
-PUSHES=$(stage4_pushes)
-# shellcheck disable=SC2086  # DEMOS is a list of flags
-{ [ -f outputs/detour/data/meta/info.json ] || taskset -c 0 $BIN/robodreamer-make-demos --split train --episodes 1000 --seed 1 $DEMOS --output outputs/detour/data; } &
-# shellcheck disable=SC2086
-{ [ -f outputs/pushdemos/data/meta/info.json ] || taskset -c 1 $BIN/robodreamer-make-demos --split "$PUSHES" --episodes 500 --seed 2 $DEMOS --output outputs/pushdemos/data; } &
-wait
-[ -f outputs/detour_push/data/meta/info.json ] || $BIN/python benchmarks/recipes/merge_demos.py outputs/detour_push/data outputs/detour/data outputs/pushdemos/data
+stage4_demos
 [ -f outputs/latent/ae/latent_stats.json ] || $BIN/python benchmarks/recipes/export_autoencoder.py checkpoints/robodreamer_tabletop_cpu outputs/latent/ae
 mkdir -p outputs/pre_detour
 git archive 11a6efa checkpoints/robodreamer_tabletop_cpu checkpoints/monolithic_tabletop_cpu | tar -x -C outputs/pre_detour

@@ -26,16 +26,7 @@ export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
 # shellcheck source=benchmarks/recipes/stage4_flags.sh
 source benchmarks/recipes/stage4_flags.sh
 if [ "${TRAIN:-1}" = 1 ]; then
-  DEMOS=$STAGE4_DEMOS
-  PUSHES=$(stage4_pushes)
-  # shellcheck disable=SC2086  # DEMOS is a list of flags
-  { [ -f outputs/detour/data/meta/info.json ] || taskset -c 0 $BIN/robodreamer-make-demos --split train --episodes 1000 --seed 1 $DEMOS --output outputs/detour/data; } &
-  first=$!
-  # shellcheck disable=SC2086
-  { [ -f outputs/pushdemos/data/meta/info.json ] || taskset -c 1 $BIN/robodreamer-make-demos --split "$PUSHES" --episodes 500 --seed 2 $DEMOS --output outputs/pushdemos/data; } &
-  second=$!
-  wait $first && wait $second
-  [ -f outputs/detour_push/data/meta/info.json ] || $BIN/python benchmarks/recipes/merge_demos.py outputs/detour_push/data outputs/detour/data outputs/pushdemos/data
+  stage4_demos
   [ -f outputs/latent/ae/latent_stats.json ] || $BIN/python benchmarks/recipes/export_autoencoder.py checkpoints/robodreamer_tabletop_cpu outputs/latent/ae
   STAGE=$OUT/wm/train/checkpoints/last/pretrained_model  # saved once, at the stage's last step: a rerun skips it
   [ -f "$STAGE/model.safetensors" ] || {
@@ -96,4 +87,4 @@ first=$!
 GOAL=$CK SEED=2000 RESULTS=$R/seed2000 EVAL_DIR=${E}_b taskset -c 1 \
   bash benchmarks/recipes/goal_rows_shipped_loop.sh "$OUT/rows_2000" &
 second=$!
-wait $first && wait $second  # either set's failure fails the script
+wait $first; wait $second  # either set's failure fails the script (set -e)

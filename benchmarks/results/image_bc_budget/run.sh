@@ -37,10 +37,7 @@ one_seed() {  # SEED CORE
       tr '\r' '\n' < "$run/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > "$r/image_bc_training_log.txt"
   fi
   export EVAL_DIR=outputs/full_eval_image_bc_budget_s$seed
-  RESULTS=$r taskset -c "$core" bash benchmarks/recipes/full_eval_cpu.sh "$ck" $n 3
-  SEED=2000 RESULTS=$r/seed2000 taskset -c "$core" bash benchmarks/recipes/full_eval_cpu.sh "$ck" ${n}_seed2000 3
-  SEED=3000 RESULTS=$r/seed3000 taskset -c "$core" bash benchmarks/recipes/full_eval_cpu.sh "$ck" ${n}_seed3000 3
-  RESULTS=$r/layout_seed taskset -c "$core" bash benchmarks/recipes/full_eval_cpu.sh "$ck" ${n}_layouts 3 --env.layout_seed=instruction
+  taskset -c "$core" bash benchmarks/recipes/full_eval_four_sets.sh "$ck" $n "$r"
 }
 pids=()
 core=0

@@ -19,7 +19,4 @@ if [ "${TRAIN:-1}" = 1 ]; then
   { echo "# Image-BC, training seed 1: bash benchmarks/results/plan_verifier/image_bc_seed1.sh (image_bc_cpu.sh $OUT 20000 1 2000, lerobot-train, one core, $(lscpu | sed -n "s/^Model name: *//p"))"
     tr '\r' '\n' < "$OUT/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > $R/image_bc_training_log.txt  # its loss and timing lines
 fi
-RESULTS=$R bash benchmarks/recipes/full_eval_cpu.sh "$CK" $n 3
-SEED=2000 RESULTS=$R/seed2000 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${n}_seed2000 3
-SEED=3000 RESULTS=$R/seed3000 bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${n}_seed3000 3
-RESULTS=$R/layout_seed bash benchmarks/recipes/full_eval_cpu.sh "$CK" ${n}_layouts 3 --env.layout_seed=instruction
+bash benchmarks/recipes/full_eval_four_sets.sh "$CK" $n $R
