@@ -36,9 +36,14 @@ start() {  # NAME START DETOUR: the shipped NAME with the three-stage world mode
 import sys
 from safetensors.torch import load_file, save_file
 three_stage, shipped = load_file(sys.argv[1]), load_file(sys.argv[2])
-assert set(three_stage) == set(shipped), "the two checkpoints build different networks"
-save_file({k: v if k.startswith("planner.inverse_dynamics.") else three_stage[k] for k, v in shipped.items()},
-          sys.argv[2], metadata={"format": "pt"})
+# The shipped checkpoint may hold a plan verifier (session 37) that the three-stage one predates; it is kept, as the IDM.
+kept = ("planner.inverse_dynamics.", "planner.verifier.")
+if missing := sorted(k for k in three_stage if k not in shipped):
+    sys.exit(f"{sys.argv[1]} holds tensors that {sys.argv[2]} lacks: {missing[:4]}")
+if other := sorted(k for k in shipped if k not in three_stage and not k.startswith(kept)):
+    sys.exit(f"{sys.argv[2]} holds world-model tensors that {sys.argv[1]} lacks: {other[:4]}")
+save_file({k: v if k.startswith(kept) else three_stage[k] for k, v in shipped.items()}, sys.argv[2],
+          metadata={"format": "pt"})
 PY
   { git show "11a6efa:checkpoints/$1/training_log.txt"
     echo "# session 23: the detour stage that stood here (benchmarks/recipes/world_model_cpu.sh outputs/$3) was replaced by the stage at the end of this log"
