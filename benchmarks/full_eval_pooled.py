@@ -2,6 +2,7 @@
 2000 and 3000, and seeds from 1000 with each instruction's own layouts (`--env.layout_seed=instruction`).
 
     python benchmarks/full_eval_pooled.py robodreamer_tabletop_cpu monolithic_tabletop_cpu [--results DIR ...] [--sets ...]
+        [--results-of NAME DIR ...] [--plot docs/results/full_eval.png]
 
 Each set's report is the one `benchmarks/recipes/full_eval_cpu.sh` wrote (its "command" says how):
 DIR/full_eval_NAME.json, DIR/seed2000/full_eval_NAME_seed2000.json, DIR/seed3000/full_eval_NAME_seed3000.json and
@@ -9,7 +10,9 @@ DIR/layout_seed/full_eval_NAME_layouts.json. Several DIRs (one per training seed
 benchmarks/results/wm_loop_states/seed1) are pooled together. Prints each checkpoint's per-set counts and the pooled
 rate with its 95 % Wilson interval, then composed / monolithic on test_unseen when both are named; `--by-type` adds the
 pooled success per instruction type (move, push, pick from bowl, into bowl, stacking: "on"). `--sets` pools fewer
-sets (e.g. `--sets 1000 2000` for a row evaluated on two). The episodes of one
+sets (e.g. `--sets 1000 2000` for a row evaluated on two). `--results-of NAME DIR ...` reads one checkpoint's reports
+from its own folders (a row trained by another recipe, e.g. Image-BC at the equal budget); `--plot` draws the pooled
+rows' success bars with their intervals (needs matplotlib, the `results` extra). The episodes of one
 set are not independent (instructions of one template share a layout at each seed), so the interval is too narrow.
 """
 
@@ -95,9 +98,18 @@ def main() -> None:
     ap.add_argument("--by-type", action="store_true", help="also the pooled success per instruction type")
     ap.add_argument("--sets", nargs="+", choices=list(SET_NAMES), default=list(SET_NAMES),
                     help="the episode sets to pool (default all four; layouts: seeds from 1000, each instruction's own)")
+    ap.add_argument("--results-of", nargs="+", action="append", default=[], metavar=("NAME", "DIR"),
+                    help="one checkpoint's own folder(s), in place of --results for it (repeatable); NAME is added "
+                         "to the names if absent")
+    ap.add_argument("--plot", type=Path, default=None, help="also draw the pooled success bars here (needs matplotlib)")
     args = ap.parse_args()
     sets = [SET_NAMES[s] for s in args.sets]
-    table = {name: pooled(name, args.results, sets) for name in args.names}
+    folders = {name: args.results for name in args.names}
+    for entry in args.results_of:
+        if len(entry) < 2:
+            raise SystemExit(f"--results-of {' '.join(entry)}: expected a checkpoint name, then at least one folder")
+        folders[entry[0]] = [Path(d) for d in entry[1:]]
+    table = {name: pooled(name, dirs, sets) for name, dirs in folders.items()}
     for name, splits in table.items():
         for split, p in splits.items():
             counts = ", ".join(f"{label}: {k}/{n}" for label, (k, n) in p["sets"].items())
@@ -105,11 +117,17 @@ def main() -> None:
             print(f"{name} {split}: {p['successes']}/{p['n']} ({100 * p['rate']:.1f} %, [{100 * low:.1f}, {100 * high:.1f}]) "
                   f"over seeds {counts}")
         if args.by_type:
-            for split, kinds in by_type(name, args.results, sets).items():
+            for split, kinds in by_type(name, folders[name], sets).items():
                 print(f"  {split} by type: " + ", ".join(f"{kind} {k}/{n}" for kind, (k, n) in kinds.items()))
     if {"robodreamer_tabletop_cpu", "monolithic_tabletop_cpu"} <= table.keys():
         composed, mono = (table[n]["test_unseen"]["rate"] for n in ("robodreamer_tabletop_cpu", "monolithic_tabletop_cpu"))
         print(f"composed / monolithic on test_unseen: {composed / mono:.2f}x" if mono else "monolithic at 0 %: no ratio")
+    if args.plot:
+        from full_eval_table import plot
+
+        plot({name: {split: {"success": p} for split, p in splits.items()} for name, splits in table.items()}, args.plot,
+             title="every instruction, pooled over episode sets and training seeds, 95 % Wilson intervals")
+        print("wrote", args.plot)
 
 
 if __name__ == "__main__":

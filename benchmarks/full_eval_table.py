@@ -76,7 +76,9 @@ def claims(reports: dict[str, dict]) -> list[str]:
     return out
 
 
-def plot(reports: dict[str, dict], path: Path) -> None:
+def plot(reports: dict[str, dict], path: Path,
+         title: str = "shipped CPU checkpoints, every instruction, 95 % Wilson intervals") -> None:
+    """Success bars per checkpoint and split; each report needs {split: {"success": {"rate", "ci95"}}}."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -92,7 +94,7 @@ def plot(reports: dict[str, dict], path: Path) -> None:
         ax.bar(xs, rates, width, yerr=err, capsize=3, label=split)
     ax.set_xticks(range(len(reports)), [n.removesuffix("_tabletop_cpu") for n in reports])
     ax.set_ylabel("lerobot-eval success (%)")
-    ax.set_title("shipped CPU checkpoints, every instruction, 95 % Wilson intervals", fontsize=9)
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -95,3 +95,32 @@ def test_the_command_prints_the_pooled_rate_and_types_of_the_sets_named(pooled, 
     out = capsys.readouterr().out
     assert "test_unseen: 12/186" in out and "test_seen: 20/192" in out and "over seeds 1000: 5/93, 2000: 7/93" in out
     assert "test_seen by type:" in out
+
+
+def test_results_of_pools_one_checkpoint_from_its_own_folders_and_plots_the_pooled_rows(pooled, tmp_path, monkeypatch,
+                                                                                       capsys):
+    import sys
+
+    write_sets(tmp_path / "rd", "robodreamer_tabletop_cpu", [50, 40, 30, 20], [60, 50, 40, 30])
+    write_sets(tmp_path / "bc0", "image_bc_tabletop_cpu", [5, 7, 1, 2], [9, 11, 3, 4])
+    write_sets(tmp_path / "bc1", "image_bc_tabletop_cpu", [1, 1, 1, 1], [2, 2, 2, 2])
+    drawn, table = {}, load_benchmark("full_eval_table")  # the module the command imports its plot from
+    monkeypatch.setattr(table, "plot", lambda reports, path, title: drawn.update(reports))
+    monkeypatch.setitem(sys.modules, "full_eval_table", table)
+    monkeypatch.setattr(sys, "argv", ["full_eval_pooled.py", "robodreamer_tabletop_cpu", "--results", str(tmp_path / "rd"),
+                                      "--results-of", "image_bc_tabletop_cpu", str(tmp_path / "bc0"), str(tmp_path / "bc1"),
+                                      "--plot", str(tmp_path / "bars.png")])
+    pooled.main()
+    out = capsys.readouterr().out
+    assert "robodreamer_tabletop_cpu test_unseen: 140/372" in out
+    assert "image_bc_tabletop_cpu test_unseen: 19/744" in out and "bc1: 2000: 1/93" in out
+    assert list(drawn) == ["robodreamer_tabletop_cpu", "image_bc_tabletop_cpu"]
+    assert drawn["image_bc_tabletop_cpu"]["test_seen"]["success"]["successes"] == 35
+
+
+def test_results_of_without_a_folder_is_refused(pooled, monkeypatch):
+    import sys
+
+    monkeypatch.setattr(sys, "argv", ["full_eval_pooled.py", "robodreamer_tabletop_cpu", "--results-of", "image_bc_tabletop_cpu"])
+    with pytest.raises(SystemExit, match="--results-of image_bc_tabletop_cpu: expected a checkpoint name, then at least one folder"):
+        pooled.main()
