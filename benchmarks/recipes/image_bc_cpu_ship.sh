@@ -15,8 +15,9 @@ test -f "$SRC/model.safetensors" || { echo "missing $SRC/model.safetensors: run 
 mkdir -p "$DEST"
 cp "$SRC"/*.json "$SRC"/*.safetensors "$DEST/"
 RUN=$($BIN/python -c "import json, sys; c = json.load(open(sys.argv[1])); print(c['steps'], c['seed'], c['save_freq'])" "$SRC/train_config.json")
+DATA=$($BIN/python -c "import json, sys; print(json.load(open(sys.argv[1]))['dataset']['root'])" "$SRC/train_config.json")
 BUDGET=${TRAIN_TIMEOUT:+TRAIN_TIMEOUT=$TRAIN_TIMEOUT }  # a run its wall-clock budget stopped ends before its STEPS
-{ echo "# Image-BC: ${BUDGET}bash benchmarks/recipes/image_bc_cpu.sh $OUT $RUN (lerobot-train, whole network; the last checkpoint: step $(readlink "$OUT/train/checkpoints/last"))"
+{ echo "# Image-BC: DATA=${DATA#"$PWD/"} ${BUDGET}bash benchmarks/recipes/image_bc_cpu.sh $OUT $RUN (lerobot-train, whole network; the last checkpoint: step $(readlink "$OUT/train/checkpoints/last"))"
   tr '\r' '\n' < "$OUT/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > "$DEST/training_log.txt"  # a loss line shares its line with a progress bar
 sed -i "s#$PWD/##g" "$DEST/train_config.json"
 $BIN/python -c "import json, sys; p = sys.argv[1]; c = json.load(open(p)); c.update(pretrained_path=None); open(p, 'w').write(json.dumps(c, indent=4) + '\n')" "$DEST/config.json"
