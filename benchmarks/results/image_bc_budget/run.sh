@@ -4,7 +4,7 @@
 # RoboDreamer's stages take about 150 min on the 2 cores. Its learning curve is flat from 27 min on
 # (benchmarks/results/image_bc_curve/), but the issue asks for equal time. This trains both seeds at once, one per
 # core, each for BUDGET seconds of lerobot-train:
-#   1. image_bc_cpu.sh OUT_sSEED STEPS SEED SAVE with TRAIN_TIMEOUT=BUDGET. STEPS (default 40,000) fills 150 min at the
+#   1. image_bc_cpu.sh OUT_sSEED STEPS SEED SAVE with TRAIN_TIMEOUT=BUDGET. STEPS (default 50,000; session 40 reached 38,000) outlasts 150 min at the
 #      step rate of session 38's AMD EPYC (20,000 steps in 75.2 min), so the cosine schedule ends with the budget; on a
 #      slower machine the timeout stops it and the last saved checkpoint counts (a checkpoint every SAVE steps);
 #   2. the gripper prior read off the same demonstrations (gripper_prior.py), as for the shipped one;
@@ -17,7 +17,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 BUDGET=${BUDGET:-9000}
-STEPS=${STEPS:-40000}
+STEPS=${STEPS:-50000}
 SAVE=${SAVE:-2000}
 DATA=${DATA:-outputs/idm3/data}
 RESULTS=${RESULTS:-benchmarks/results/image_bc_budget}
