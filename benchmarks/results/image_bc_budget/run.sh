@@ -13,7 +13,9 @@
 # Usage: bash benchmarks/results/image_bc_budget/run.sh   (about 2 h 45 min: 150 min of training, then the evaluations)
 # Environment: BUDGET (seconds, default 9000), STEPS, SAVE (default 2000), SEEDS (default "0 1", one core each),
 #   DATA (default outputs/idm3/data: the shipped checkpoints' 2,000 demonstrations), RESULTS (default
-#   benchmarks/results/image_bc_budget), OUT (default outputs/image_bc_budget), TRAIN=0 evaluates only.
+#   benchmarks/results/image_bc_budget), OUT (default outputs/image_bc_budget), TRAIN=0 evaluates only, EVAL=0 trains
+#   only, KEEP=1 copies each seed's last checkpoint into RESULTS/seedSEED/checkpoint (small enough to commit, so that a
+#   later session on another machine evaluates it with TRAIN=0 when OUT is gone).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 BUDGET=${BUDGET:-9000}
@@ -25,7 +27,7 @@ OUT=${OUT:-outputs/image_bc_budget}
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
 n=image_bc_tabletop_cpu
 mkdir -p "$(dirname "$OUT")"
-bash benchmarks/recipes/demos_cpu.sh "$DATA"  # before the seeds start, so that they do not both build it
+[ "${TRAIN:-1}" != 1 ] || bash benchmarks/recipes/demos_cpu.sh "$DATA"  # before the seeds start, so that they do not both build it
 one_seed() {  # SEED CORE
   local seed=$1 core=$2 run=${OUT}_s$1 r=$RESULTS/seed$1
   local ck=$run/train/checkpoints/last/pretrained_model
@@ -35,7 +37,11 @@ one_seed() {  # SEED CORE
     taskset -c "$core" .venv/bin/python benchmarks/recipes/gripper_prior.py "$DATA" "$ck"
     { echo "# Image-BC, training seed $seed at a ${BUDGET} s budget: bash benchmarks/results/image_bc_budget/run.sh (image_bc_cpu.sh $run $STEPS $seed $SAVE, one core, $(lscpu | sed -n "s/^Model name: *//p"); the last checkpoint: step $(readlink "$run/train/checkpoints/last"))"
       tr '\r' '\n' < "$run/train.log" | sed -n 's/.*\(INFO .*\)/\1/p'; } > "$r/image_bc_training_log.txt"
+    if [ "${KEEP:-0}" = 1 ]; then rm -rf "$r/checkpoint"; cp -r "$ck" "$r/checkpoint"; fi
   fi
+  [ "${EVAL:-1}" = 1 ] || return 0
+  [ -d "$ck" ] || ck=$r/checkpoint  # TRAIN=0 on a machine without OUT: the copy KEEP=1 left
+  [ -f "$ck/config.json" ] || { echo "seed $seed: no checkpoint to evaluate at $run/train/checkpoints/last/pretrained_model or $r/checkpoint" >&2; return 2; }
   export EVAL_DIR=outputs/full_eval_image_bc_budget_s$seed
   taskset -c "$core" bash benchmarks/recipes/full_eval_four_sets.sh "$ck" $n "$r"
 }

@@ -8,6 +8,8 @@
 #   outputs/idm_recovery/recovery  500 lead-ins from the loop's own states (idm_policy_recovery_cpu.sh; the recovery
 #                                  IDM stage and world-model stage 5)
 # Usage: bash benchmarks/results/image_bc_budget/union.sh   (about 2 h 50 min: the merge, then run.sh's 2 h 45 min)
+#   Split over two sessions (session 41 on a fresh machine, where the four sets took 15 min to rebuild):
+#   EVAL=0 KEEP=1 bash .../union.sh trains and keeps the checkpoints in RESULTS; later TRAIN=0 bash .../union.sh evaluates.
 # Environment: UNION (the merged dataset, default outputs/image_bc_union/data), RESULTS (default
 #   benchmarks/results/image_bc_budget/union), OUT (default outputs/image_bc_union); the rest goes to run.sh.
 set -euo pipefail
@@ -16,7 +18,7 @@ UNION=${UNION:-outputs/image_bc_union/data}
 ROOTS=(outputs/idm3/data outputs/detour/data outputs/pushdemos/data outputs/idm_recovery/recovery)
 MADE_BY=("bash benchmarks/recipes/demos_cpu.sh outputs/idm3/data" "stage4_demos (benchmarks/recipes/stage4_flags.sh)"
          "stage4_demos (benchmarks/recipes/stage4_flags.sh)" "bash benchmarks/recipes/idm_policy_recovery_cpu.sh")
-if [ ! -f "$UNION/meta/info.json" ]; then
+if [ "${TRAIN:-1}" = 1 ] && [ ! -f "$UNION/meta/info.json" ]; then  # TRAIN=0 (run.sh) evaluates only: no data needed
   for i in "${!ROOTS[@]}"; do
     [ -f "${ROOTS[$i]}/meta/info.json" ] || { echo "${ROOTS[$i]}: no LeRobotDataset there (no meta/info.json); it is made by ${MADE_BY[$i]}" >&2; exit 2; }
   done
