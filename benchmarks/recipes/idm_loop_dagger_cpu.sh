@@ -10,6 +10,8 @@
 # Then swap it into a copy and pair it with the checkpoint (benchmarks/results/loop_dagger/README.md).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+# shellcheck source=benchmarks/recipes/jobs.sh
+source benchmarks/recipes/jobs.sh
 OUT=${1:-outputs/idm_loop_dagger}
 STEPS=${2:-500}
 SEED=${3:-34}
@@ -28,7 +30,7 @@ if [ ! -f "$OUT/data/meta/info.json" ]; then
       --seed $((DEMO_SEED + k)) --oracle-fraction "$ORACLE" --expert-fraction "$EXPERT" --output "$OUT/part$k" \
       > "$OUT/part$k.log" 2>&1 &
   done
-  wait
+  wait_jobs "$OUT/part0.log" "$OUT/part1.log"
   tail -n 1 "$OUT/part0.log" "$OUT/part1.log"
   $BIN/python benchmarks/recipes/merge_demos.py "$OUT/data" "$OUT/part0" "$OUT/part1" --statistics-from "$FROM"
 fi

@@ -27,6 +27,8 @@ BIN=.venv/bin
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
 # shellcheck source=benchmarks/recipes/stage4_flags.sh
 source benchmarks/recipes/stage4_flags.sh
+# shellcheck source=benchmarks/recipes/jobs.sh
+source benchmarks/recipes/jobs.sh
 mkdir -p "$OUT"
 if [ ! -f "$OUT/data/meta/info.json" ]; then
   bash benchmarks/recipes/demos_cpu.sh "$IDM_DATA"
@@ -40,7 +42,7 @@ if [ ! -f "$OUT/data/meta/info.json" ]; then
         taskset -c $k $BIN/python benchmarks/recipes/policy_recovery_demos.py --checkpoint "$FROM" --plans model \
           --episodes $((DEMOS / 2)) --seed $((DEMO_SEED + k)) --output "$OUT/loop$k" > "$OUT/loop$k.log" 2>&1 & }
     done
-    wait
+    wait_jobs "$OUT/loop0.log" "$OUT/loop1.log"
   fi
   EXTRA=()
   if [ "${PUSHES:-0}" = 1 ]; then

@@ -60,6 +60,8 @@ stamp packages
 # 2. demonstrations, every job on its own seed (the episodes are a function of the seed and the index)
 # shellcheck source=benchmarks/recipes/stage4_flags.sh
 source benchmarks/recipes/stage4_flags.sh
+# shellcheck source=benchmarks/recipes/jobs.sh
+source benchmarks/recipes/jobs.sh
 DEMOS=$STAGE4_DEMOS
 PUSHES=$(stage4_pushes)
 ROOTS=()
@@ -75,7 +77,7 @@ if [ ! -f "$W/data/meta/info.json" ]; then
   for j in $(seq 1 "$PUSH_JOBS"); do
     $BIN/robodreamer-make-demos --split "$PUSHES" --episodes "$PUSH_EPS" --seed $((200 + j)) $DEMOS --output "$W/demos/push_$j" > "$W/demos_push_$j.log" 2>&1 &
   done
-  wait
+  wait_jobs "$W"/demos_*.log
   $BIN/python benchmarks/recipes/merge_demos.py "$W/data" "${ROOTS[@]}"
 fi
 stamp demos
