@@ -8,7 +8,7 @@
 #   outputs/idm_recovery/recovery  500 lead-ins from the loop's own states (idm_policy_recovery_cpu.sh; the recovery
 #                                  IDM stage and world-model stage 5)
 # Usage: bash benchmarks/results/image_bc_budget/union.sh   (about 2 h 50 min: the merge, then run.sh's 2 h 45 min)
-#   Split over two sessions (session 41 on a fresh machine, where the four sets took 15 min to rebuild):
+#   Split over two sessions where a fresh machine must first rebuild the four sets (~11 min on both cores, session 41):
 #   EVAL=0 KEEP=1 bash .../union.sh trains and keeps the checkpoints in RESULTS; later TRAIN=0 bash .../union.sh evaluates.
 # Environment: UNION (the merged dataset, default outputs/image_bc_union/data), RESULTS (default
 #   benchmarks/results/image_bc_budget/union), OUT (default outputs/image_bc_union); the rest goes to run.sh.
