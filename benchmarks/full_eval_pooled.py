@@ -12,7 +12,9 @@ rate with its 95 % Wilson interval, then composed / monolithic on test_unseen wh
 pooled success per instruction type (move, push, pick from bowl, into bowl, stacking: "on"). `--sets` pools fewer
 sets (e.g. `--sets 1000 2000` for a row evaluated on two). `--results-of NAME DIR ...` reads one checkpoint's reports
 from its own folders (a row trained by another recipe, e.g. Image-BC at the equal budget); `--plot` draws the pooled
-rows' success bars with their intervals (needs matplotlib, the `results` extra). The episodes of one
+rows' success bars with their intervals (needs matplotlib, the `results` extra). Every report pooled, and every row
+compared, must come from one grasp rule of the env (a report's "grasp_rule"; "open_gap" for one written before session
+42 recorded it), or the script stops and names them. The episodes of one
 set are not independent (instructions of one template share a layout at each seed), so the interval is too narrow.
 """
 
@@ -31,6 +33,16 @@ SETS = {"1000": "full_eval_{}.json", "2000": "seed2000/full_eval_{}_seed2000.jso
         "3000": "seed3000/full_eval_{}_seed3000.json", "1000 own layouts": "layout_seed/full_eval_{}_layouts.json"}
 SET_NAMES = {"1000": "1000", "2000": "2000", "3000": "3000", "layouts": "1000 own layouts"}  # --sets -> SETS' label
 SPLITS = ("test_unseen", "test_seen")
+LEGACY_GRASP_RULE = "open_gap"  # the env's only grasp rule before session 42, whose reports do not name it
+
+
+def grasp_rule(reports: dict[str, dict], what: str) -> str:
+    """The one grasp rule the `reports` ({label: report}) were evaluated under; SystemExit naming them if several."""
+    rules = {label: r.get("grasp_rule", LEGACY_GRASP_RULE) for label, r in reports.items()}
+    if len(set(rules.values())) > 1:
+        raise SystemExit(f"{what}: the reports come from different grasp rules of the env ({rules}); success under "
+                         "one rule does not pool or compare with the other (docs/results.md, session 42).")
+    return next(iter(rules.values()))
 
 
 def instruction_type(instruction) -> str:
@@ -66,6 +78,7 @@ def pooled(name: str, folders: list[Path], sets: list[str] | None = None) -> dic
             raise SystemExit(f"a report of {name} has no {split} success ({missing}): expected full_eval_cpu.sh's "
                              "report of both sets.") from None
         out[split] = {"sets": sets, **rate(sum(k for k, _ in sets.values()), sum(n for _, n in sets.values()))}
+    out["grasp_rule"] = grasp_rule(reports, name)
     return out
 
 
@@ -110,6 +123,8 @@ def main() -> None:
             raise SystemExit(f"--results-of {' '.join(entry)}: expected a checkpoint name, then at least one folder")
         folders[entry[0]] = [Path(d) for d in entry[1:]]
     table = {name: pooled(name, dirs, sets) for name, dirs in folders.items()}
+    rule = grasp_rule({name: {"grasp_rule": splits.pop("grasp_rule")} for name, splits in table.items()}, "the rows")
+    print(f"the env's grasp rule: {rule}")
     for name, splits in table.items():
         for split, p in splits.items():
             counts = ", ".join(f"{label}: {k}/{n}" for label, (k, n) in p["sets"].items())

@@ -22,6 +22,7 @@ repeated). A video model that learned the dynamics beats the no-change plan on t
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import dataclasses
 import functools
@@ -131,6 +132,7 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
                 open_gripper: bool = False, layout_seed: str = "episode") -> dict:
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
+    from lerobot_robodreamer.envs.tasks import failure_reason
 
     cfg = policy.config
     env = RoboDreamerTabletopEnv(task=text, image_size=image_size, reward_type="progress", layout_seed=layout_seed)
@@ -167,7 +169,8 @@ def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size:
                 success = True
             if terminated or truncated:
                 break
-        out = {"instruction": text, "seed": seed, "success": success, "best_progress": best, "steps": steps}
+        out = {"instruction": text, "seed": seed, "success": success, "best_progress": best, "steps": steps,
+               "failure": None if success else failure_reason(env.instruction, env.scene_state())}  # at the episode's end
         if degrade:
             out["plan_mse"] = float(np.mean(plan_mse))  # degraded vs exact oracle plan, [-1, 1] pixels
         return out
@@ -299,12 +302,14 @@ def main() -> None:
             wins = sum(ep["success"] for ep in episodes)
             per_set[split] = {"success": tr.rate(wins, len(episodes)),
                               "progress": tr.mean_ci([ep["best_progress"] for ep in episodes]),
-                              "seconds": round(time.time() - start, 1), "episodes": episodes}
+                              "seconds": round(time.time() - start, 1), "episodes": episodes,
+                              "failures": dict(collections.Counter(ep["failure"] for ep in episodes if ep["failure"]))}
             if spec:
                 per_set[split]["plan_mse"] = float(np.mean([ep["plan_mse"] for ep in episodes]))
             name = f"oracle_{spec}" if spec else plans
             print(f"{name:>6} {split:<12} success {wins}/{len(episodes)}  "
-                  f"progress {per_set[split]['progress']['mean']:.2f}  ({per_set[split]['seconds']} s)", flush=True)
+                  f"progress {per_set[split]['progress']['mean']:.2f}  ({per_set[split]['seconds']} s)  "
+                  f"failures {per_set[split]['failures']}", flush=True)
         report["plans"][name] = per_set
     if args.plan_error:
         report["plan_error"] = {}

@@ -38,13 +38,16 @@ ckpt, name, episodes, results_dir, sets, seed, flags = (sys.argv[1], sys.argv[2]
 spec = importlib.util.spec_from_file_location("tabletop_results", "benchmarks/tabletop_results.py")
 results = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(results)
+from lerobot_robodreamer.envs.lerobot_config import RoboDreamerTabletopEnvConfig
 env = [f"RESULTS={results_dir}"] if results_dir != "benchmarks/results" else []
 env += [f"SETS='{' '.join(sets)}'"] if sets != ["test_unseen", "test_seen"] else []
 env += [f"SEED={seed}"] if seed != 1000 else []
 env += [f"{k}={os.environ[k]}" for k in ("DEVICE", "MAX_TASKS") if os.environ[k] not in ("", "cpu")]
 report = {"command": " ".join([*env,
                                 "bash benchmarks/recipes/full_eval_cpu.sh", ckpt, name, str(episodes), *flags]), "checkpoint": ckpt,
-          "episodes_per_instruction": episodes, "seed": seed}
+          "episodes_per_instruction": episodes, "seed": seed,
+          "grasp_rule": next((f.split("=", 1)[1] for f in flags if f.startswith("--env.grasp_rule=")),
+                             RoboDreamerTabletopEnvConfig.grasp_rule)}  # the env's (full_eval_pooled.py pools one rule)
 for split in sets:
     info = json.loads(Path(os.environ["EVAL_DIR"], f"{name}_{split}", "eval_info.json").read_text())
     per_task = {t["task_group"]: t["metrics"] for t in info["per_task"]}  # one task group per instruction

@@ -30,6 +30,7 @@ from .world import (
     FINGER_HALF,
     FINGER_OPEN_GAP_HALF,
     FINGER_TRAVEL,
+    GRASP_RULES,
     HOME_TCP,
     TCP_XY_HALF,
     TCP_Z_MAX,
@@ -74,6 +75,11 @@ class RoboDreamerTabletopEnv(gym.Env):
             swapped share their geometry at each seed and their outcomes are correlated; or ``"instruction"``,
             drawn from the seed and the instruction's text together, so every instruction gets its own layouts
             (independent episodes across instructions; the instruction of a split task is still drawn from the seed).
+        grasp_rule: when two touching fingers weld a block to the hand. ``"inner_faces"`` (default since
+            session 42): the block's centre lies between the fingers' inner faces where they are now, so a closed
+            paddle pressed against or onto a block does not pick it up. ``"open_gap"``: within the faces' open
+            positions, which welded blocks that a closed paddle pushed from outside (with the fingers crossed at
+            their travel limit); every number recorded before session 42 used it.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -91,8 +97,12 @@ class RoboDreamerTabletopEnv(gym.Env):
         goal_image_in_observation: bool = False,
         reward_type: str = "sparse",
         layout_seed: str = "episode",
+        grasp_rule: str = "inner_faces",
     ):
         super().__init__()
+        if grasp_rule not in GRASP_RULES:
+            raise ValueError(f"grasp_rule={grasp_rule!r}: expected one of {GRASP_RULES}.")
+        self.grasp_rule = grasp_rule
         if layout_seed not in LAYOUT_SEEDS:
             raise ValueError(f"layout_seed={layout_seed!r}: expected one of {LAYOUT_SEEDS}.")
         self.layout_seed = layout_seed
@@ -121,6 +131,7 @@ class RoboDreamerTabletopEnv(gym.Env):
         self._init_kwargs = dict(
             image_size=image_size, n_distractors=n_distractors, max_displacement=max_displacement,
             episode_length=episode_length, terminate_on_success=terminate_on_success, layout_seed=layout_seed,
+            grasp_rule=grasp_rule,
         )  # fmt: skip
         frame_space = gym.spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8)
         self.observation_space = gym.spaces.Dict(
@@ -373,6 +384,9 @@ class RoboDreamerTabletopEnv(gym.Env):
             mujoco.mju_rotVecQuat(relpos, d.xpos[o] - d.xpos[h], inv)
             # Held means between the fingers' inner faces, not touched by two fingertips from outside.
             within = np.abs(relpos) <= (FINGER_OPEN_GAP_HALF, BLOCK_HALF, FINGER_HALF[2])
+            if self.grasp_rule == "inner_faces":  # ... where the faces are now: a closed paddle holds nothing
+                left, right = (FINGER_OPEN_GAP_HALF - d.qpos[q] for q in self._finger_qadr)  # faces at -left, +right
+                within[0] = -left < relpos[0] < right
             if within.all():
                 break
         else:

@@ -25,7 +25,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
 from .layout import LAYOUT_SEEDS
 from .split import DEFAULT_SPLIT, resolve_task
-from .world import CONTROL_HZ
+from .world import CONTROL_HZ, GRASP_RULES
 
 ENV_TYPE = "robodreamer_tabletop"
 
@@ -61,6 +61,9 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
     # "episode" (the recorded benchmark) or "instruction": each instruction's layouts drawn from the seed and its
     # text, so colour-swapped instructions stop sharing their geometry (see RoboDreamerTabletopEnv).
     layout_seed: str = "episode"
+    # "inner_faces" (a block is grasped only between the fingers' inner faces where they are now; the default since
+    # session 42) or "open_gap" (the rule of every number recorded before it; see RoboDreamerTabletopEnv).
+    grasp_rule: str = "inner_faces"
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
@@ -76,6 +79,8 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
             raise ValueError(f"fps={self.fps} is not supported: the tabletop env runs at {CONTROL_HZ} Hz.")
         if self.layout_seed not in LAYOUT_SEEDS:
             raise ValueError(f"layout_seed={self.layout_seed!r}: expected one of {LAYOUT_SEEDS}.")
+        if self.grasp_rule not in GRASP_RULES:
+            raise ValueError(f"grasp_rule={self.grasp_rule!r}: expected one of {GRASP_RULES}.")
         if self.max_instructions is not None and self.max_instructions < 1:
             raise ValueError(f"max_instructions={self.max_instructions} must be >= 1 (or None for all).")
         frame = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
@@ -97,6 +102,7 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
             "goal_image_in_observation": self.goal_image,
             "reward_type": self.reward_type,
             "layout_seed": self.layout_seed,
+            "grasp_rule": self.grasp_rule,
         }
 
     def instructions(self) -> list[str]:

@@ -192,6 +192,33 @@ def reference_kept(s: SceneState, y: str) -> bool:
     return float(np.linalg.norm(_xy(s.positions[y]) - _xy(s.initial_positions[y]))) <= REFERENCE_MAX_SHIFT
 
 
+def failure_reason(ins: Instruction, s: SceneState) -> str | None:
+    """Which of `check_success`'s checks `s` fails first, in its order, as a short label (None on success): what a
+    diagnostic tabulates over failed episodes. Placement labels say how X missed Y: "too far", "too close" (centres
+    nearer than a block for a direction), "wrong side" (the angle), or "not on the table" (lifted, stacked, in the bowl)."""
+    if check_success(ins, s):
+        return None
+    x, y, rel = ins.obj, ins.ref, ins.relation
+    if ins.verb == "pick":
+        return "not lifted high enough"
+    if ins.verb == "push" and s.max_bottom.get(x, 0.0) > PUSH_MAX_LIFT:
+        return "pushed block lifted"
+    if not settled(s, x):
+        return "still held" if s.grasped == x else "still moving"
+    if rel == "into bowl":
+        return "not in the bowl"
+    if not reference_kept(s, y):
+        return "reference block moved"
+    if rel == "on":
+        return "not on the reference block"
+    if not (on_table(s, x) and on_table(s, y)):
+        return "not on the table"
+    dist = float(np.linalg.norm(_xy(s.positions[x]) - _xy(s.positions[y])))
+    if rel == "near" or dist > DIRECTION_MAX_DIST:
+        return "too far"
+    return "too close" if dist < DIRECTION_MIN_DIST else "wrong side"
+
+
 def check_success(ins: Instruction, s: SceneState) -> bool:
     """Whether `s` satisfies `ins` (exact, from simulator state)."""
     x, y, rel = ins.obj, ins.ref, ins.relation

@@ -52,6 +52,7 @@ TCP_XY_HALF = 0.28  # the gripper may reach a little past the object area (to pu
 FINGER_HALF = (0.008, 0.02, 0.035)  # half sizes of a finger box; the TCP is at finger mid-height
 FINGER_OPEN_GAP_HALF = 0.055  # inner faces at +-5.5 cm when open (block half is 4 cm)
 FINGER_TRAVEL = FINGER_OPEN_GAP_HALF  # inward travel from open to fully closed (faces touching)
+GRASP_RULES = ("inner_faces", "open_gap")  # when touching fingers weld a block (RoboDreamerTabletopEnv's grasp_rule)
 PALM_HALF = (0.075, 0.02, 0.01)
 HOME_TCP = (0.0, 0.25, 0.16)  # gripper start: behind the blocks, at the top edge of the view (occludes none)
 

@@ -124,3 +124,15 @@ def test_results_of_without_a_folder_is_refused(pooled, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["full_eval_pooled.py", "robodreamer_tabletop_cpu", "--results-of", "image_bc_tabletop_cpu"])
     with pytest.raises(SystemExit, match="--results-of image_bc_tabletop_cpu: expected a checkpoint name, then at least one folder"):
         pooled.main()
+
+
+def test_reports_of_two_grasp_rules_do_not_pool(pooled, tmp_path):
+    """A report written before session 42 names no grasp rule: it is the old rule's, and pools only with its like."""
+    write_sets(tmp_path / "old", "robodreamer_tabletop_cpu", [1, 2, 3, 4], [1, 2, 3, 4])
+    write_sets(tmp_path / "new", "robodreamer_tabletop_cpu", [5, 6, 7, 8], [5, 6, 7, 8])
+    for path in (tmp_path / "new").rglob("*.json"):
+        path.write_text(json.dumps({**json.loads(path.read_text()), "grasp_rule": "inner_faces"}))
+    assert pooled.pooled("robodreamer_tabletop_cpu", [tmp_path / "old"])["grasp_rule"] == "open_gap"
+    assert pooled.pooled("robodreamer_tabletop_cpu", [tmp_path / "new"])["grasp_rule"] == "inner_faces"
+    with pytest.raises(SystemExit, match="different grasp rules"):
+        pooled.pooled("robodreamer_tabletop_cpu", [tmp_path / "old", tmp_path / "new"])

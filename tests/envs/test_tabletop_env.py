@@ -1,4 +1,4 @@
-"""The gymnasium env: determinism, spaces, units, errors, goal rendering, registration, import-lightness."""
+"""The gymnasium env: determinism, spaces, units, errors, goal rendering, registration, import-lightness, grasping."""
 
 import subprocess
 import sys
@@ -119,6 +119,7 @@ def test_layout_seed_instruction_gives_colour_swapped_instructions_their_own_lay
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"task": TEXT, "layout_seed": "random"}, "layout_seed='random'"),
+    ({"task": TEXT, "grasp_rule": "magnet"}, "grasp_rule='magnet'"),
     ({"task": "fly red block home"}, "Unknown tabletop instruction"),
     ({"task": "validation"}, "Unknown split name 'validation'"),
     ({"task": TEXT, "n_distractors": 4}, "n_distractors=4"),  # more blocks than fit
@@ -165,3 +166,39 @@ def test_config_module_is_import_light():
         "assert EnvConfig.get_choice_class('robodreamer_tabletop') is c.RoboDreamerTabletopEnvConfig"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def _drive(env, target, steps, close):
+    """Step the TCP towards `target` (m) with the gripper closed or open; True as soon as a block is welded."""
+    for _ in range(steps):
+        move = np.clip((np.asarray(target) - env.tcp) / env.max_displacement, -1, 1)
+        env.step(np.r_[move, 1.0 if close else -1.0].astype(np.float32))
+        if env.grasped is not None:
+            return True
+    return False
+
+
+@pytest.mark.parametrize("rule, welded", [("inner_faces", False), ("open_gap", True)])
+def test_a_closed_paddle_pushed_into_a_block_holds_it_only_under_the_old_rule(rule, welded):
+    """Pushing with the fingers closed along their closing axis: the block touches both closed fingers from outside.
+    The old rule welded it (and a lift then failed the push); between-the-inner-faces does not."""
+    env = RoboDreamerTabletopEnv(task="push red block near blue block", image_size=32, grasp_rule=rule,
+                                 terminate_on_success=False)
+    env.reset(seed=1)
+    block = env.scene_state().positions["red"].copy()
+    behind = block - np.r_[0.1, 0, 0]
+    assert not _drive(env, np.r_[behind[:2], 0.15], 10, close=True)
+    assert not _drive(env, np.r_[behind[:2], 0.045], 10, close=True)
+    assert _drive(env, np.r_[block[:2], 0.045], 30, close=True) is welded
+    env.close()
+
+
+@pytest.mark.parametrize("rule", ["inner_faces", "open_gap"])
+def test_fingers_closing_around_a_block_grasp_it_under_both_rules(rule):
+    env = RoboDreamerTabletopEnv(task=TEXT, image_size=32, grasp_rule=rule, terminate_on_success=False)
+    env.reset(seed=1)
+    block = env.scene_state().positions["red"].copy()
+    assert not _drive(env, np.r_[block[:2], 0.15], 10, close=False)
+    assert not _drive(env, np.r_[block[:2], block[2]], 10, close=False)  # open, around the block
+    assert _drive(env, np.r_[block[:2], block[2]], 10, close=True) and env.grasped == "red"
+    env.close()

@@ -112,3 +112,22 @@ def test_push_must_stay_on_the_table():
     placed.max_bottom["red"] = tasks.PUSH_MAX_LIFT + 0.01  # it was carried, not pushed
     assert not check("push red block to the left of blue block", placed)
     assert check("move red block to the left of blue block", placed)
+
+
+@pytest.mark.parametrize("text, state, reason", [
+    ("push red block near blue block", scene(x=(0.05, 0, REST)), None),  # a success has no failure
+    ("push red block near blue block", scene(x=(0.05, 0, REST), max_bottom=0.03), "pushed block lifted"),
+    ("move red block near blue block", scene(x=(0.05, 0, REST), grasped="red"), "still held"),
+    ("move red block near blue block", scene(x=(0.05, 0, REST), speed=0.2), "still moving"),
+    ("move red block near blue block", scene(x=(0.05, 0, REST), y_start=(0.25, 0, REST)), "reference block moved"),
+    ("move red block near blue block", scene(x=(-0.1, 0, REST)), "too far"),
+    ("move red block near blue block", scene(x=(0.05, 0, REST + 0.05)), "not on the table"),
+    ("move red block to the left of blue block", scene(x=(0.1, 0, REST)), "too close"),
+    ("move red block to the left of blue block", scene(x=(-0.1, 0, REST)), "too far"),
+    ("move red block to the left of blue block", scene(x=(0.15, 0.12, REST)), "wrong side"),
+    ("put red block on blue block", scene(x=(0.1, 0, REST)), "not on the reference block"),
+    ("put red block into bowl", scene(), "not in the bowl"),
+    ("pick red block", scene(), "not lifted high enough"),
+])
+def test_failure_reason_names_the_first_check_a_state_fails(text, state, reason):
+    assert tasks.failure_reason(parse_task(text), state) == reason
