@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from lerobot_robodreamer.envs.layout import LAYOUT_SEEDS
+from lerobot_robodreamer.envs.world import GRASP_RULES
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -129,13 +130,14 @@ def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator, aut
 
 
 def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int, degrade: str | None = None,
-                open_gripper: bool = False, layout_seed: str = "episode") -> dict:
+                open_gripper: bool = False, layout_seed: str = "episode", grasp_rule: str = "inner_faces") -> dict:
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
     from lerobot_robodreamer.envs.tasks import failure_reason
 
     cfg = policy.config
-    env = RoboDreamerTabletopEnv(task=text, image_size=image_size, reward_type="progress", layout_seed=layout_seed)
+    env = RoboDreamerTabletopEnv(task=text, image_size=image_size, reward_type="progress", layout_seed=layout_seed,
+                                 grasp_rule=grasp_rule)
     with contextlib.closing(env), oracle_planning(policy) as hand_plan:
         obs, _ = env.reset(seed=seed)
         oracle = ExpertLookahead(env)
@@ -231,6 +233,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=None, help="reset seed of each instruction's first episode (default: the recipe's eval seed)")
     ap.add_argument("--layout-seed", choices=LAYOUT_SEEDS, default="episode",
                     help="the env's layout_seed: 'episode' (recorded numbers) or 'instruction' (each instruction its own layouts)")
+    ap.add_argument("--grasp-rule", choices=GRASP_RULES, default="inner_faces",
+                    help="the env's grasp_rule: 'inner_faces' (default) or 'open_gap' (every number before session 42)")
     ap.add_argument("--degrade", nargs="*", default=[], metavar="SPEC",
                     help="also run oracle plans made imperfect, one closed loop per SPEC: noise:SIGMA or blur:SIGMA "
                          "(reported as plans.oracle_<SPEC>, with the plan's MSE against the exact oracle plan)")
@@ -277,7 +281,8 @@ def main() -> None:
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(args.checkpoint))
     image_size = policy.config.image_features[policy.config.camera_key].shape[-1]
     report = {"checkpoint": str(args.checkpoint.resolve().relative_to(REPO)) if args.checkpoint.resolve().is_relative_to(REPO) else str(args.checkpoint),
-              "recipe": args.recipe, "episodes_per_instruction": n, "seed": seed, "layout_seed": args.layout_seed, "instructions": sets,
+              "recipe": args.recipe, "episodes_per_instruction": n, "seed": seed, "layout_seed": args.layout_seed,
+              "grasp_rule": args.grasp_rule, "instructions": sets,
               "command": " ".join(["python", *sys.argv]), "guidance_scale": policy.config.guidance_scale,
               "num_inference_steps": policy.config.num_inference_steps, "replan_every": policy.config.replan_every,
               "track_plan": policy.config.track_plan, "plan_lookahead": policy.config.plan_lookahead,
@@ -297,7 +302,8 @@ def main() -> None:
         for split, texts in sets.items():
             start = time.time()
             episodes = [run_episode(policy, pre, post, text, seed + k, plans, image_size, spec,
-                                    open_gripper=verb[text] in open_verbs, layout_seed=args.layout_seed)
+                                    open_gripper=verb[text] in open_verbs, layout_seed=args.layout_seed,
+                                    grasp_rule=args.grasp_rule)
                         for text in texts for k in range(n)]
             wins = sum(ep["success"] for ep in episodes)
             per_set[split] = {"success": tr.rate(wins, len(episodes)),
