@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from lerobot_robodreamer.envs.layout import LAYOUT_SEEDS
-from lerobot_robodreamer.envs.world import GRASP_RULES
+from lerobot_robodreamer.envs.world import DEFAULT_GRASP_RULE, GRASP_RULES
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -130,7 +130,7 @@ def degrade_plan(video: torch.Tensor, spec: str, generator: torch.Generator, aut
 
 
 def run_episode(policy, pre, post, text: str, seed: int, plans: str, image_size: int, degrade: str | None = None,
-                open_gripper: bool = False, layout_seed: str = "episode", grasp_rule: str = "inner_faces") -> dict:
+                open_gripper: bool = False, layout_seed: str = "episode", grasp_rule: str = DEFAULT_GRASP_RULE) -> dict:
     from lerobot_robodreamer.envs.env import RoboDreamerTabletopEnv
     from lerobot_robodreamer.envs.oracle import ExpertLookahead
     from lerobot_robodreamer.envs.tasks import failure_reason
@@ -233,7 +233,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=None, help="reset seed of each instruction's first episode (default: the recipe's eval seed)")
     ap.add_argument("--layout-seed", choices=LAYOUT_SEEDS, default="episode",
                     help="the env's layout_seed: 'episode' (recorded numbers) or 'instruction' (each instruction its own layouts)")
-    ap.add_argument("--grasp-rule", choices=GRASP_RULES, default="inner_faces",
+    ap.add_argument("--grasp-rule", choices=GRASP_RULES, default=DEFAULT_GRASP_RULE,
                     help="the env's grasp_rule: 'inner_faces' (default) or 'open_gap' (every number before session 42)")
     ap.add_argument("--degrade", nargs="*", default=[], metavar="SPEC",
                     help="also run oracle plans made imperfect, one closed loop per SPEC: noise:SIGMA or blur:SIGMA "

@@ -27,6 +27,7 @@ from .tasks import LIFT_MIN_HEIGHT, Instruction, SceneState, check_success, pars
 from .world import (
     BLOCK_HALF,
     CONTROL_HZ,
+    DEFAULT_GRASP_RULE,
     FINGER_HALF,
     FINGER_OPEN_GAP_HALF,
     FINGER_TRAVEL,
@@ -97,7 +98,7 @@ class RoboDreamerTabletopEnv(gym.Env):
         goal_image_in_observation: bool = False,
         reward_type: str = "sparse",
         layout_seed: str = "episode",
-        grasp_rule: str = "inner_faces",
+        grasp_rule: str = DEFAULT_GRASP_RULE,
     ):
         super().__init__()
         if grasp_rule not in GRASP_RULES:

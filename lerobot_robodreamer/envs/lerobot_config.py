@@ -25,7 +25,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
 from .layout import LAYOUT_SEEDS
 from .split import DEFAULT_SPLIT, resolve_task
-from .world import CONTROL_HZ, GRASP_RULES
+from .world import CONTROL_HZ, DEFAULT_GRASP_RULE, GRASP_RULES
 
 ENV_TYPE = "robodreamer_tabletop"
 
@@ -63,7 +63,7 @@ class RoboDreamerTabletopEnvConfig(EnvConfig):
     layout_seed: str = "episode"
     # "inner_faces" (a block is grasped only between the fingers' inner faces where they are now; the default since
     # session 42) or "open_gap" (the rule of every number recorded before it; see RoboDreamerTabletopEnv).
-    grasp_rule: str = "inner_faces"
+    grasp_rule: str = DEFAULT_GRASP_RULE
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),

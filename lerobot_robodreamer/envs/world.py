@@ -53,6 +53,7 @@ FINGER_HALF = (0.008, 0.02, 0.035)  # half sizes of a finger box; the TCP is at 
 FINGER_OPEN_GAP_HALF = 0.055  # inner faces at +-5.5 cm when open (block half is 4 cm)
 FINGER_TRAVEL = FINGER_OPEN_GAP_HALF  # inward travel from open to fully closed (faces touching)
 GRASP_RULES = ("inner_faces", "open_gap")  # when touching fingers weld a block (RoboDreamerTabletopEnv's grasp_rule)
+DEFAULT_GRASP_RULE = GRASP_RULES[0]  # since session 42; "open_gap" is the rule of every number recorded before it
 PALM_HALF = (0.075, 0.02, 0.01)
 HOME_TCP = (0.0, 0.25, 0.16)  # gripper start: behind the blocks, at the top edge of the view (occludes none)
 

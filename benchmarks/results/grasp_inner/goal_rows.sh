@@ -3,7 +3,7 @@
 # (session 42): goal_rows_shipped_loop.sh at seeds from 1000 and 2000, one per core, into grasp_inner/goal_rows/.
 # Training seed 0 of the goal stage (the committed goal checkpoint); the seed-1 stage is rebuilt by
 # benchmarks/results/goal_rows/train_seed.sh, then GOAL=<it> here with another RESULTS.
-# Usage: bash benchmarks/results/grasp_inner/goal_rows.sh   (about 25 min on the 2 cores)
+# Usage: bash benchmarks/results/grasp_inner/goal_rows.sh   (about 25 min on the 2 cores; 36 min with a test run beside it)
 # Pooled by python benchmarks/full_eval_pooled.py goal_rows_language goal_rows_goal_image goal_rows_goal_sketch \
 #   --by-type --sets 1000 2000 --results benchmarks/results/grasp_inner/goal_rows
 set -euo pipefail
